@@ -1,0 +1,213 @@
+"""Bring up the rig's node graph: all nodes in one process, or each in its own process.
+
+``ros2 launch tail_identification rig.launch.py`` does the multi-process
+bring-up on a full ROS 2 install; ros2launch is not installable here, so
+:class:`ProcessGraph` starts the same installed executables with the same
+arguments itself, and :class:`InProcessGraph` composes the nodes in one
+executor (DESIGN.md's default bring-up, and what the tests use).
+
+Both take the same description: parameter dictionaries for the plant, the
+excitation generator and each tail's controller (``None`` = no controller
+for that tail).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from typing import Any, Callable, Mapping
+
+import rclpy
+from rclpy.parameter import Parameter
+from tail_controllers.controller_node import TailControllerNode
+from tail_plant_sim.excitation_node import ExcitationGeneratorNode
+from tail_plant_sim.parameters import TAILS
+from tail_plant_sim.plant_node import PlantSimulatorNode
+from tail_plant_sim.ros_io import make_executor, tail_namespace
+
+__all__ = ["InProcessGraph", "ProcessGraph", "ros_args", "executable_path"]
+
+
+def _overrides(params: Mapping[str, Any]) -> list[Parameter]:
+    return [Parameter(k, value=v) for k, v in params.items()]
+
+
+def _value_text(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_value_text(v) for v in value) + "]"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def ros_args(params: Mapping[str, Any], namespace: str | None = None, use_sim_time: bool = False) -> list[str]:
+    """Command-line ``--ros-args`` for an executable with these parameters."""
+    args = ["--ros-args"]
+    if namespace:
+        args += ["-r", f"__ns:={namespace}"]
+    if use_sim_time:
+        args += ["-p", "use_sim_time:=true"]
+    for k, v in params.items():
+        args += ["-p", f"{k}:={_value_text(v)}"]
+    return args
+
+
+class InProcessGraph:
+    """Plant, generator, controllers (and any extra nodes) in one executor, on a private context.
+
+    Parameters
+    ----------
+    plant, generator : parameter overrides of the plant simulator and excitation generator
+    controllers : tail -> parameter overrides of its controller, or None for no controller
+    extra : factories ``f(context) -> Node`` for more nodes (a collector, a recorder)
+    domain_id : DDS domain; None = ROS_DOMAIN_ID of the environment
+    """
+
+    def __init__(self, plant: Mapping[str, Any], generator: Mapping[str, Any] | None,
+                 controllers: Mapping[str, Mapping[str, Any] | None], extra: tuple = (),
+                 domain_id: int | None = None):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.nodes = []
+        try:
+            sim = [Parameter("use_sim_time", value=True)]
+            self.plant = PlantSimulatorNode(context=self.context, parameter_overrides=_overrides(plant))
+            self.nodes.append(self.plant)
+            self.generator = None
+            if generator is not None:
+                self.generator = ExcitationGeneratorNode(context=self.context,
+                                                         parameter_overrides=sim + _overrides(generator))
+                self.nodes.append(self.generator)
+            self.controllers = {}
+            for tail in TAILS:
+                if controllers.get(tail) is not None:
+                    node = TailControllerNode(context=self.context, namespace=tail_namespace(tail),
+                                              parameter_overrides=sim + _overrides(controllers[tail]))
+                    self.controllers[tail] = node
+                    self.nodes.append(node)
+            self.extra = [factory(self.context) for factory in extra]
+            self.nodes.extend(self.extra)
+            self.executor = make_executor(self.context)
+            for node in self.nodes:
+                self.executor.add_node(node)
+        except BaseException:
+            self.close()
+            raise
+
+    def spin_until(self, condition: Callable[[], bool], timeout_s: float | None = None) -> bool:
+        """Spin until ``condition()`` or the plant is done; False on wall-clock timeout."""
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while not condition():
+            if self.plant.done:
+                return condition()
+            if deadline is not None and time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.05)
+        return True
+
+    def close(self) -> None:
+        """Destroy every node and shut the private context down."""
+        executor = getattr(self, "executor", None)
+        if executor is not None:
+            executor.shutdown()
+        for node in reversed(self.nodes):
+            node.destroy_node()
+        self.nodes = []
+        if self.context.ok():
+            rclpy.shutdown(context=self.context)
+
+    def __enter__(self) -> "InProcessGraph":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def executable_path(package: str, executable: str) -> str:
+    """Installed path ``<prefix>/lib/<package>/<executable>`` found through the ament index."""
+    from ament_index_python.packages import get_package_prefix
+
+    path = os.path.join(get_package_prefix(package), "lib", package, executable)
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f"{path} is not an installed executable; build the workspace (scripts/setup.sh)")
+    return path
+
+
+class ProcessGraph:
+    """Each rig node in its own process, started from the installed executables.
+
+    Started processes are always stopped by :meth:`close` (SIGINT, then
+    SIGTERM, then SIGKILL), also when the graph is left by an exception.
+    """
+
+    def __init__(self, plant: Mapping[str, Any], generator: Mapping[str, Any] | None,
+                 controllers: Mapping[str, Mapping[str, Any] | None], env: Mapping[str, str] | None = None,
+                 log_dir: str | None = None):
+        self.env = dict(os.environ if env is None else env)
+        self.log_dir = log_dir
+        self.processes: dict[str, subprocess.Popen] = {}
+        self._logs: list = []
+        try:
+            for tail in TAILS:
+                if controllers.get(tail) is not None:
+                    self._start(f"{tail}_controller", "tail_controllers", "tail_controller",
+                                ros_args(controllers[tail], tail_namespace(tail), use_sim_time=True))
+            if generator is not None:
+                self._start("excitation_generator", "tail_plant_sim", "excitation_generator",
+                            ros_args(generator, use_sim_time=True))
+            self._start("plant_simulator", "tail_plant_sim", "plant_simulator", ros_args(plant))
+        except BaseException:
+            self.close()
+            raise
+
+    def _start(self, name: str, package: str, executable: str, args: list[str]) -> None:
+        out = subprocess.DEVNULL
+        if self.log_dir:
+            os.makedirs(self.log_dir, exist_ok=True)
+            out = open(os.path.join(self.log_dir, f"{name}.log"), "wb")
+            self._logs.append(out)
+        self.processes[name] = subprocess.Popen([executable_path(package, executable), *args], env=self.env,
+                                                stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+
+    def wait_plant(self, timeout_s: float) -> int | None:
+        """Wait for the plant process to exit (it does with ``shutdown_when_done``); its exit code."""
+        try:
+            return self.processes["plant_simulator"].wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def close(self, grace_s: float = 5.0) -> dict[str, int]:
+        """Stop every process; returns their exit codes."""
+        codes = {}
+        for name, proc in self.processes.items():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            deadline = time.monotonic() + grace_s
+            for proc in self.processes.values():
+                try:
+                    proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+            alive = [p for p in self.processes.values() if p.poll() is None]
+            if not alive:
+                break
+            for proc in alive:
+                proc.send_signal(sig)
+        for name, proc in self.processes.items():
+            codes[name] = proc.wait()
+        self.processes = {}
+        for log in self._logs:
+            log.close()
+        self._logs = []
+        return codes
+
+    def __enter__(self) -> "ProcessGraph":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

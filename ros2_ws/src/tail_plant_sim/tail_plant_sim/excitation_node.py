@@ -1,0 +1,164 @@
+"""excitation_generator: the lab's signal generator and experiment program as a ROS 2 node.
+
+It expands an :class:`~tail_plant_sim.excitation.ExcitationProgram` (from
+``program_file``, or a single sine/quiet step given by parameters) into
+segments and publishes each one ``lookahead_s`` of rig time before it
+applies, on a latched topic, so the plant never has to wait for it in normal
+operation. It follows rig time on ``/clock`` and reports progress (step, stage,
+time left) on ``/excitation/progress`` and in its log.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import String
+
+from .config import param, validate
+from .excitation import ExcitationProgram, PluckEvent, QuietStep, SineStep, load_program
+from .parameters import TAILS
+from .ros_io import LATCHED_QOS, PROGRESS_TOPIC, SEGMENTS_TOPIC, ns_from_stamp, run_node
+from .ros_params import config_from_node, declare_config
+from .segments import OPEN_END, OUTPUTS, Segment, encode, shifted
+
+__all__ = ["GeneratorSettings", "ExcitationGeneratorNode", "program_from_settings", "main"]
+
+PROGRESS_SCHEMA = "tail_excitation_progress/1"
+
+
+@dataclasses.dataclass(frozen=True)
+class GeneratorSettings:
+    """Parameters of the generator node; the inline program is used when ``program_file`` is empty."""
+
+    program_file: str = param("", description="excitation program YAML; empty = the inline program below")
+    output: str = param("shaker", description="inline program: shaker (parametric) or exciter (direct)",
+                        choices=OUTPUTS)
+    kind: str = param("sine", description="inline program: sine or quiet", choices=("sine", "quiet"))
+    amplitude_g: float = param(0.0, description="inline sine amplitude", unit="g", ge=0.0)
+    frequency_hz: float = param(18.0, description="inline sine frequency", unit="Hz", gt=0.0)
+    phase_rad: float = param(0.0, description="inline sine phase at its start", unit="rad")
+    duration_s: float = param(0.0, description="inline program length; 0 = until stopped", unit="s", ge=0.0)
+    pluck_tail: str = param("none", description="inline pluck: which tail", choices=("none",) + TAILS)
+    pluck_at_s: float = param(0.5, description="inline pluck time", unit="s", ge=0.0)
+    pluck_strain_ue: float = param(5.0, description="inline pluck release strain", unit="ue")
+    start_time_s: float = param(0.0, description="rig time of the program's t = 0; < 0 = the first /clock received",
+                                unit="s")
+    lookahead_s: float = param(2.0, description="publish segments this far ahead of rig time", unit="s", gt=0.0)
+    progress_period_s: float = param(1.0, description="progress report period in rig time", unit="s", gt=0.0)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+def program_from_settings(s: GeneratorSettings) -> ExcitationProgram:
+    """The program a node with these settings runs."""
+    if s.program_file:
+        return load_program(s.program_file)
+    step = (SineStep(s.amplitude_g, s.frequency_hz, s.duration_s, s.phase_rad) if s.kind == "sine"
+            else QuietStep(s.duration_s))
+    plucks = () if s.pluck_tail == "none" else (PluckEvent(s.pluck_at_s, s.pluck_tail, s.pluck_strain_ue),)
+    return ExcitationProgram(output=s.output, steps=(step,), events=plucks)
+
+
+class ExcitationGeneratorNode(Node):
+    """Publishes the program's segments ahead of rig time; see the module docstring."""
+
+    def __init__(self, **kwargs):
+        super().__init__("excitation_generator", **kwargs)
+        declare_config(self, "", GeneratorSettings(), read_only=True)
+        self.settings: GeneratorSettings = config_from_node(self, "", GeneratorSettings)
+        self.program = program_from_settings(self.settings)
+        self._segments = self.program.segments()
+        self._segment_pub = self.create_publisher(String, SEGMENTS_TOPIC, LATCHED_QOS)
+        self._progress_pub = self.create_publisher(String, PROGRESS_TOPIC, LATCHED_QOS)
+        self.create_subscription(ClockMsg, "/clock", self._on_clock, 10)
+        self._published: list[Segment] = []
+        self._offset_ns: int | None = None
+        self._last_progress_ns = None
+        self._last_step = None
+        self._wall_mark = None
+        self.done = False
+        if self.settings.start_time_s >= 0.0:
+            self._begin(int(round(self.settings.start_time_s * 1e9)))
+        duration = self.program.duration_s
+        self.get_logger().info(
+            f"program: {self.program.step_count()} step(s), {self.program.output} output, "
+            f"{'until stopped' if duration is None else f'{duration:g} s'}"
+        )
+
+    def _begin(self, offset_ns: int) -> None:
+        self._offset_ns = offset_ns
+        self._wall_mark = (time.monotonic(), offset_ns)
+        self._publish_until(offset_ns)
+
+    def _publish_until(self, t_ns: int) -> None:
+        horizon = t_ns + int(round(self.settings.lookahead_s * 1e9))
+        while not self._published or (
+            self._published[-1].end_ns != OPEN_END and self._published[-1].start_ns <= horizon
+        ):
+            seg = next(self._segments, None)
+            if seg is None:
+                break
+            seg = shifted(seg, self._offset_ns)
+            self._published.append(seg)
+            self._segment_pub.publish(String(data=encode(seg)))
+
+    def _on_clock(self, msg: ClockMsg) -> None:
+        t_ns = ns_from_stamp(msg.clock)
+        if self._offset_ns is None:
+            self._begin(t_ns)
+        self._publish_until(t_ns)
+        self._report(t_ns)
+
+    def _current(self, t_ns: int) -> Segment | None:
+        for seg in reversed(self._published):
+            if seg.start_ns <= t_ns:
+                return seg
+        return None
+
+    def _report(self, t_ns: int) -> None:
+        seg = self._current(t_ns)
+        if seg is None or seg.step is None:
+            return
+        step = (seg.step.index, seg.step.stage)
+        periodic = (self._last_progress_ns is None
+                    or t_ns - self._last_progress_ns >= self.settings.progress_period_s * 1e9)
+        if step == self._last_step and not periodic:
+            return
+        self._last_progress_ns = t_ns
+        end = self.program.duration_s
+        left = None if end is None else max(0.0, end + self._offset_ns * 1e-9 - t_ns * 1e-9)
+        stage_left = None if seg.end_ns == OPEN_END else (seg.end_ns - t_ns) * 1e-9
+        done = seg.step.kind == "end"
+        report = {
+            "schema": PROGRESS_SCHEMA, "t_s": t_ns * 1e-9, "segment": seg.index,
+            "step_index": seg.step.index, "step_count": seg.step.count, "label": seg.step.label,
+            "stage": seg.step.stage, "stage_time_left_s": stage_left, "program_time_left_s": left, "done": done,
+        }
+        self._progress_pub.publish(String(data=json.dumps(report)))
+        if step != self._last_step:
+            wall0, t0 = self._wall_mark
+            rate = (t_ns - t0) * 1e-9 / max(time.monotonic() - wall0, 1e-9)
+            eta = f", ETA {left / rate:.0f} s wall" if left is not None and rate > 0 else ""
+            if done:
+                self.get_logger().info("program complete")
+            else:
+                self.get_logger().info(
+                    f"step {seg.step.index + 1}/{seg.step.count} {seg.step.label} ({seg.step.stage})"
+                    + (f", {left:.1f} s of program left{eta}" if left is not None else ""))
+        self._last_step = step
+        self.done = done
+
+
+def main(args=None) -> None:
+    """Entry point of ``ros2 run tail_plant_sim excitation_generator``."""
+    raise SystemExit(run_node("excitation_generator", ExcitationGeneratorNode, args))
+
+
+if __name__ == "__main__":
+    main()
+

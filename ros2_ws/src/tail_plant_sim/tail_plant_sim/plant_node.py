@@ -1,0 +1,401 @@
+"""plant_simulator: the simulated rig as a ROS 2 node (thin: the science is in rig.py).
+
+Lockstep (default, deterministic): publish sample k (each tail's strain, the
+base acceleration, and /clock), wait for every awaited controller's command
+stamped t_k, then integrate [t_k, t_k+1) with those voltages held. A sample
+that gets no answer is re-sent every ``resend_period_s`` (controllers answer
+a repeated stamp with the same command); after ``command_timeout_s`` the
+plant counts a timeout, holds that tail's last command and stops waiting for
+it until it answers again -- a dead controller slows nothing down and hangs
+nothing. The plant also waits when no excitation segment covers t_k.
+
+Real time: a wall-clock timer advances one sample per period with whatever
+commands have arrived; a command that has not answered the previous sample
+in time is held and counted as late.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import AccelStamped
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from .config import ConfigError, param, validate
+from .model import EscapeFault
+from .parameters import TAILS, PlantParameters, load_plant_parameters
+from .rig import RigConfig, RigSimulator, load_rig_config
+from .ros_io import (
+    BASE_ACCEL_TOPIC,
+    LATCHED_QOS,
+    LOCKSTEP_QOS,
+    SEGMENTS_TOPIC,
+    command_topic,
+    ns_from_stamp,
+    run_node,
+    stamp_from_ns,
+    strain_topic,
+)
+from .ros_params import config_from_node, declare_config, declare_value
+from .segments import decode
+from .sensors import STANDARD_GRAVITY_M_S2
+
+__all__ = ["PlantNodeSettings", "PlantSimulatorNode", "main"]
+
+WAIT_CHOICES = ("both", "right", "left", "none")
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantNodeSettings:
+    """How the node drives the rig (as opposed to what the rig is: RigConfig)."""
+
+    mode: str = param("lockstep", description="lockstep (deterministic) or realtime (wall clock)",
+                      choices=("lockstep", "realtime"))
+    wait_for_controllers: str = param("both", description="tails whose commands the plant waits for",
+                                      choices=WAIT_CHOICES)
+    wait_for_excitation: bool = param(True, description="wait for the excitation generator's first segment")
+    min_strain_subscribers: int = param(
+        0, description="also wait until each strain topic has this many subscribers (e.g. recorders)", ge=0)
+    command_timeout_s: float = param(1.0, description="wall time before a missing answer is a timeout",
+                                     unit="s", gt=0.0)
+    resend_period_s: float = param(0.1, description="re-send an unanswered sample after this wall time",
+                                   unit="s", gt=0.0)
+    startup_timeout_s: float = param(10.0, description="wall time to wait for controllers and excitation at start",
+                                     unit="s", ge=0.0)
+    clock_period_samples: int = param(10, description="publish /clock every this many samples", ge=1)
+    duration_s: float = param(0.0, description="stop after this much rig time; 0 = run until stopped",
+                              unit="s", ge=0.0)
+    shutdown_when_done: bool = param(False, description="exit the process when the run ends or faults")
+    diagnostics_period_s: float = param(1.0, description="wall period of /diagnostics", unit="s", gt=0.0)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    @property
+    def awaited_tails(self) -> tuple[str, ...]:
+        """Tails whose controller answers are awaited in lockstep."""
+        return {"both": TAILS, "none": ()}.get(self.wait_for_controllers, (self.wait_for_controllers,))
+
+
+class PlantSimulatorNode(Node):
+    """The rig: publishes samples, takes commands, integrates; see the module docstring."""
+
+    def __init__(self, **kwargs):
+        super().__init__("plant_simulator", **kwargs)
+        model_file = declare_value(self, "model_file", "", "plant parameter file; empty = the shipped identified set",
+                                   read_only=True)
+        rig_file = declare_value(self, "rig_file", "", "rig file; empty = the shipped rig.yaml", read_only=True)
+        declare_config(self, "model", load_plant_parameters(model_file or None))
+        declare_config(self, "rig", load_rig_config(rig_file or None))
+        declare_config(self, "", PlantNodeSettings())
+        self.params: PlantParameters = config_from_node(self, "model", PlantParameters)
+        self.rig_config: RigConfig = config_from_node(self, "rig", RigConfig)
+        self.settings: PlantNodeSettings = config_from_node(self, "", PlantNodeSettings)
+        self.rig = RigSimulator(self.params, self.rig_config)
+        self._n_samples = int(round(self.settings.duration_s * self.rig_config.sample_rate_hz)) or None
+
+        self._strain_pub = {t: self.create_publisher(JointState, strain_topic(t), LOCKSTEP_QOS) for t in TAILS}
+        self._accel_pub = self.create_publisher(AccelStamped, BASE_ACCEL_TOPIC, LOCKSTEP_QOS)
+        self._clock_pub = self.create_publisher(ClockMsg, "/clock", 10)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._command_sub = {
+            t: self.create_subscription(JointState, command_topic(t), lambda m, t=t: self._on_command(t, m),
+                                        LOCKSTEP_QOS)
+            for t in TAILS
+        }
+        self.create_subscription(String, SEGMENTS_TOPIC, self._on_segment, LATCHED_QOS)
+
+        self._strain_msg = {t: JointState(name=[f"{t}_tail"]) for t in TAILS}
+        self._accel_msg = AccelStamped()
+        self._accel_msg.header.frame_id = "shaker_head"
+        for t in TAILS:
+            self._strain_msg[t].header.frame_id = f"{t}_tail_gage"
+
+        # Lockstep bookkeeping.
+        self._present = {t: t in self.settings.awaited_tails for t in TAILS}
+        self._answer: dict[str, float] = {}
+        self._voltage = [0.0, 0.0]
+        self._last_answered_ns = {t: -1 for t in TAILS}
+        self._published_k = -1
+        self._waiting_since = 0.0
+        self._last_send = 0.0
+        self.counters = {
+            "command_timeouts_right": 0, "command_timeouts_left": 0, "stale_commands": 0,
+            "late_commands": 0, "resends": 0, "excitation_timeouts": 0, "bad_segments": 0,
+        }
+        self.state = "starting"
+        self.fault: EscapeFault | None = None
+        self.done = False
+        self._started_wall = 0.0
+        self._rate_mark = (time.monotonic(), 0)
+        self._steps_per_s = 0.0
+
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        # Free-running bursts (nobody to wait for) yield to the executor through this timer.
+        self._yield_timer = self.create_timer(0.0005, self._resume, clock=steady, autostart=False)
+        self._watch_timer = self.create_timer(min(0.05, self.settings.resend_period_s / 2.0), self._watchdog,
+                                              clock=steady)
+        self.create_timer(self.settings.diagnostics_period_s, self._publish_diagnostics, clock=steady)
+        if self.settings.mode == "realtime":
+            self._rt_timer = self.create_timer(self.rig_config.sample_rate_hz ** -1, self._realtime_tick,
+                                               clock=steady, autostart=False)
+        self._startup_deadline = time.monotonic() + self.settings.startup_timeout_s
+        self.get_logger().info(
+            f"{self.settings.mode} at {self.rig_config.sample_rate_hz:g} Hz; waiting for controllers "
+            f"{', '.join(self.settings.awaited_tails) or 'none'}"
+            f"{' and the excitation program' if self.settings.wait_for_excitation else ''}"
+        )
+
+    # -- start-up -----------------------------------------------------------------------
+    def _ready(self) -> bool:
+        for t in self.settings.awaited_tails:
+            if self._command_sub[t].get_publisher_count() < 1 or self._strain_pub[t].get_subscription_count() < 1:
+                return False
+        for t in TAILS:
+            if self._strain_pub[t].get_subscription_count() < self.settings.min_strain_subscribers:
+                return False
+        return not (self.settings.wait_for_excitation and self.rig.current_segment() is None)
+
+    def _start(self) -> None:
+        missing = [t for t in self.settings.awaited_tails if self._command_sub[t].get_publisher_count() < 1]
+        for t in missing:
+            self._present[t] = False
+        if missing:
+            self.get_logger().warn(f"starting without controller(s) {', '.join(missing)}: holding 0 V")
+        if self.rig.current_segment() is None:
+            if self.settings.wait_for_excitation:
+                self.get_logger().warn("no excitation program received: starting with zero excitation")
+            self.rig.hold_excitation()
+        self.state = "running"
+        self._started_wall = self._waiting_since = time.monotonic()
+        self._rate_mark = (self._started_wall, self.rig.k)
+        if self.settings.mode == "realtime":
+            self._publish_sample()
+            self._rt_timer.reset()
+        else:
+            self._advance_ready()
+
+    # -- inputs -------------------------------------------------------------------------
+    def _on_segment(self, msg: String) -> None:
+        try:
+            self.rig.push_segment(decode(msg.data))
+        except ConfigError as err:
+            self.counters["bad_segments"] += 1
+            self.get_logger().error(f"rejected excitation segment: {err}")
+            return
+        if self.state == "running" and self.settings.mode == "lockstep":
+            self._advance_ready()
+
+    def _on_command(self, tail: str, msg: JointState) -> None:
+        if not msg.effort:
+            self.counters["stale_commands"] += 1
+            return
+        stamp = ns_from_stamp(msg.header.stamp)
+        self._last_answered_ns[tail] = max(self._last_answered_ns[tail], stamp)
+        voltage = float(msg.effort[0])
+        if self.settings.mode == "realtime":
+            if stamp == self.rig.t_ns:
+                self._answer[tail] = voltage
+            else:
+                self.counters["stale_commands"] += 1
+            return
+        if not self._present[tail] and tail in self.settings.awaited_tails:
+            self._present[tail] = True
+            self.get_logger().info(f"{tail} controller answers again; waiting for it from now on")
+        if self._published_k == self.rig.k and stamp == self.rig.t_ns:
+            self._answer[tail] = voltage
+            self._advance_ready()
+        else:
+            self.counters["stale_commands"] += 1
+
+    # -- lockstep -----------------------------------------------------------------------
+    def _publish_sample(self) -> None:
+        sample = self.rig.measure()
+        stamp = stamp_from_ns(sample.t_ns)
+        for i, t in enumerate(TAILS):
+            m = self._strain_msg[t]
+            m.header.stamp = stamp
+            m.position = [sample.strain_ue[i]]
+            m.effort = [sample.excitation_force_ue_per_s2[i]]
+        a = self._accel_msg
+        a.header.stamp = stamp
+        a.accel.linear.z = sample.base_accel_g * STANDARD_GRAVITY_M_S2
+        self._send_sample(stamp, clock=sample.k % self.settings.clock_period_samples == 0)
+        self._published_k = sample.k
+        self._answer = {}
+        self._waiting_since = time.monotonic()
+
+    def _send_sample(self, stamp, clock: bool) -> None:
+        if clock:
+            self._clock_pub.publish(ClockMsg(clock=stamp))
+        for t in TAILS:
+            self._strain_pub[t].publish(self._strain_msg[t])
+        self._accel_pub.publish(self._accel_msg)
+        self._last_send = time.monotonic()
+
+    def _awaited_now(self) -> list[str]:
+        return [t for t in self.settings.awaited_tails if self._present[t] and t not in self._answer]
+
+    def _advance_ready(self) -> None:
+        """Advance as far as answers and segments allow (called from callbacks, never blocks).
+
+        With nobody to wait for, the plant runs free in bursts of at most
+        5 ms and then yields to the executor, so other callbacks, timers and
+        Ctrl-C are served.
+        """
+        burst_end = None
+        while self.state == "running" and self.settings.mode == "lockstep":
+            if self._published_k < self.rig.k:
+                # Sample k is not out yet: it needs a segment first.
+                if self.rig.needs_segment():
+                    return
+                self._publish_sample()
+            if self._awaited_now():
+                return
+            self._step()
+            if self.state != "running":
+                return
+            if self.rig.needs_segment():
+                # Tell the generator where we are, then wait for its segment.
+                self._clock_pub.publish(ClockMsg(clock=stamp_from_ns(self.rig.t_ns)))
+                self._waiting_since = time.monotonic()
+                return
+            self._publish_sample()
+            if self._awaited_now():
+                return
+            now = time.monotonic()
+            burst_end = burst_end or now + 0.005
+            if now > burst_end:
+                self._yield_timer.reset()
+                return
+
+    def _resume(self) -> None:
+        self._yield_timer.cancel()
+        self._advance_ready()
+
+    def _step(self) -> None:
+        for i, t in enumerate(TAILS):
+            if t in self._answer:
+                self._voltage[i] = self._answer[t]
+        try:
+            self.rig.advance((self._voltage[0], self._voltage[1]))
+        except EscapeFault as fault:
+            self._finish(fault)
+            return
+        if self._n_samples is not None and self.rig.k >= self._n_samples:
+            self._finish(None)
+
+    def _finish(self, fault: EscapeFault | None) -> None:
+        self.fault = fault
+        self.state = "faulted" if fault else "done"
+        self.done = True
+        if fault:
+            self.get_logger().error(str(fault))
+        else:
+            self.get_logger().info(f"run complete: {self.rig.k} samples, {self.rig.t_s:.3f} s of rig time")
+        self._publish_diagnostics()
+
+    def _watchdog(self) -> None:
+        now = time.monotonic()
+        if self.state == "starting":
+            if self._ready() or now >= self._startup_deadline:
+                self._start()
+            return
+        if self.state != "running" or self.settings.mode != "lockstep":
+            return
+        waited = now - self._waiting_since
+        if self._published_k < self.rig.k:  # waiting for a segment
+            if waited >= self.settings.command_timeout_s:
+                self.counters["excitation_timeouts"] += 1
+                self.get_logger().warn(
+                    f"no excitation segment for t = {self.rig.t_s:.4f} s after {waited:.2f} s: holding the last one")
+                self.rig.hold_excitation()
+                self._advance_ready()
+            return
+        missing = self._awaited_now()
+        if not missing:
+            return
+        if waited >= self.settings.command_timeout_s:
+            for t in missing:
+                self.counters[f"command_timeouts_{t}"] += 1
+                self._present[t] = False
+                self.get_logger().warn(
+                    f"{t} controller did not answer sample {self._published_k} within "
+                    f"{self.settings.command_timeout_s:g} s: holding its last command, not waiting for it")
+            self._advance_ready()
+        elif now - self._last_send >= self.settings.resend_period_s:
+            self.counters["resends"] += 1
+            self._send_sample(self._strain_msg[TAILS[0]].header.stamp, clock=False)
+
+    # -- real time ----------------------------------------------------------------------
+    def _realtime_tick(self) -> None:
+        if self.state != "running":
+            self._rt_timer.cancel()
+            return
+        for t in self.settings.awaited_tails:
+            if t not in self._answer:
+                self.counters["late_commands"] += 1
+        self._step()
+        if self.state != "running":
+            return
+        if self.rig.needs_segment():
+            self.counters["excitation_timeouts"] += 1
+            self.rig.hold_excitation()
+        self._publish_sample()
+
+    # -- reporting ----------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        mark_t, mark_k = self._rate_mark
+        if now > mark_t:
+            self._steps_per_s = (self.rig.k - mark_k) / (now - mark_t)
+        self._rate_mark = (now, self.rig.k)
+        rtf = self._steps_per_s / self.rig_config.sample_rate_hz
+        timeouts = self.counters["command_timeouts_right"] + self.counters["command_timeouts_left"]
+        if self.fault is not None:
+            level, message = DiagnosticStatus.ERROR, str(self.fault)
+        elif timeouts or self.counters["excitation_timeouts"] or self.counters["bad_segments"]:
+            level, message = DiagnosticStatus.WARN, "inputs timed out or were rejected; see counters"
+        else:
+            level, message = DiagnosticStatus.OK, self.state
+        values = {
+            "state": self.state,
+            "mode": self.settings.mode,
+            "sample": self.rig.k,
+            "rig_time_s": f"{self.rig.t_s:.6f}",
+            "steps_per_s": f"{self._steps_per_s:.1f}",
+            "real_time_factor": f"{rtf:.3f}",
+            "clipped_samples": self.rig.clipped_samples,
+            "controllers_present": ",".join(t for t in TAILS if self._present[t]) or "none",
+            **self.counters,
+        }
+        status = DiagnosticStatus(
+            level=level, name="plant_simulator: rig", message=message, hardware_id="twin_tail_sim",
+            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()],
+        )
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = stamp_from_ns(self.rig.t_ns)
+        self._diag_pub.publish(msg)
+
+
+def _exit_code(node: PlantSimulatorNode) -> int | None:
+    """With shutdown_when_done: 0 when the run completes, 3 when the plant faulted; None = keep running."""
+    if node.done and node.settings.shutdown_when_done:
+        return 3 if node.fault else 0
+    return None
+
+
+def main(args=None) -> None:
+    """Entry point of ``ros2 run tail_plant_sim plant_simulator``."""
+    raise SystemExit(run_node("plant_simulator", PlantSimulatorNode, args, exit_code=_exit_code))
+
+
+if __name__ == "__main__":
+    main()
+

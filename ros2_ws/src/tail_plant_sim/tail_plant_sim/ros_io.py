@@ -1,0 +1,175 @@
+"""The rig's topics: names, message types, QoS and conversions (the only place they are defined).
+
+Messages are common_interfaces types only (DESIGN.md):
+
+=========================  ==============================  =========================================
+topic                      type                            content
+=========================  ==============================  =========================================
+``<tail>_tail/strain``     ``sensor_msgs/JointState``      ``position[0]`` measured strain (ue),
+                                                           ``effort[0]`` measured excitation force
+                                                           on the tail (ue/s^2); stamp = t_k
+``<tail>_tail/command``    ``sensor_msgs/JointState``      ``effort[0]`` PZT voltage (V); stamp = the
+                                                           t_k of the strain sample it answers
+``/base/accel``            ``geometry_msgs/AccelStamped``  ``accel.linear.z`` base acceleration, m/s^2
+``/clock``                 ``rosgraph_msgs/Clock``         rig time (the plant is the clock)
+``/excitation/segments``   ``std_msgs/String``             JSON excitation segments (see segments.py)
+``/excitation/progress``   ``std_msgs/String``             JSON progress of the program
+``/diagnostics``           ``diagnostic_msgs/DiagnosticArray``  rates, timeouts, faults
+=========================  ==============================  =========================================
+
+``JointState`` is used as "a stamped, named, generalized coordinate": each
+tail's first bending mode is one coordinate, its name is the tail's
+(``right_tail``), position is its gage strain and effort the force on it (a
+command's effort is the drive voltage, as simulators such as Isaac Sim take
+``JointState`` commands). Strain and voltage keep their documented model
+units (ue, V); acceleration is published in SI (m/s^2).
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Callable
+
+from builtin_interfaces.msg import Time
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .parameters import TAILS
+
+__all__ = [
+    "LOCKSTEP_QOS",
+    "LATCHED_QOS",
+    "strain_topic",
+    "command_topic",
+    "tail_namespace",
+    "BASE_ACCEL_TOPIC",
+    "SEGMENTS_TOPIC",
+    "PROGRESS_TOPIC",
+    "stamp_from_ns",
+    "ns_from_stamp",
+    "run_node",
+    "make_executor",
+    "spin_until_shutdown",
+]
+
+#: Samples and commands: reliable (lockstep must not lose a sample), volatile.
+LOCKSTEP_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+#: Program segments and progress: a late joiner gets what was published before it.
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+BASE_ACCEL_TOPIC = "/base/accel"
+SEGMENTS_TOPIC = "/excitation/segments"
+PROGRESS_TOPIC = "/excitation/progress"
+
+
+def tail_namespace(tail: str) -> str:
+    """Namespace of a tail's topics and controller: ``/right_tail`` or ``/left_tail``."""
+    if tail not in TAILS:
+        raise ValueError(f"tail {tail!r} is unknown; accepted: {', '.join(TAILS)}")
+    return f"/{tail}_tail"
+
+
+def strain_topic(tail: str) -> str:
+    """Absolute strain topic of a tail."""
+    return f"{tail_namespace(tail)}/strain"
+
+
+def command_topic(tail: str) -> str:
+    """Absolute actuator-command topic of a tail."""
+    return f"{tail_namespace(tail)}/command"
+
+
+def stamp_from_ns(t_ns: int) -> Time:
+    """builtin_interfaces/Time from integer nanoseconds (exact)."""
+    return Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
+
+
+def ns_from_stamp(stamp: Time) -> int:
+    """Integer nanoseconds of a builtin_interfaces/Time (exact)."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def make_executor(context=None):
+    """The executor every process of the graph uses.
+
+    rclpy's C++ ``EventsExecutor`` (``rclpy.experimental``): on this rig it
+    carries 3-5x the messages per second of the ``SingleThreadedExecutor``,
+    whose wait-set rebuild per callback dominates a lockstep loop (measured by
+    ``benchmarks/lockstep_rtf.py``). It supports no guard conditions, and its
+    ``spin()`` ignores Ctrl-C in this rclpy release, so nodes use neither and
+    processes spin with :func:`spin_until_shutdown`. ``TAIL_EXECUTOR=single``
+    selects the standard executor instead.
+    """
+    import os
+
+    import rclpy
+
+    if os.environ.get("TAIL_EXECUTOR", "events") == "single":
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor(context=context)
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor(context=context or rclpy.get_default_context())
+
+
+def spin_until_shutdown(executor, context=None, until: Callable[[], bool] | None = None) -> None:
+    """Spin in short slices until the context shuts down (Ctrl-C, SIGTERM) or ``until()``."""
+    import rclpy
+
+    while rclpy.ok(context=context) and not (until is not None and until()):
+        executor.spin_once(timeout_sec=0.1)
+
+
+def run_node(name: str, factory: Callable, args=None, exit_code: Callable | None = None) -> int:
+    """Standard ``main()`` of every executable (after ros2/demo_nodes_py).
+
+    Initialises rclpy, builds the node with ``factory()``, spins until
+    shutdown (or until ``exit_code(node)`` returns a code), and always
+    destroys the node and shuts down. Ctrl-C and SIGTERM end quietly with exit
+    code 0; a configuration error prints one line and exits with 2.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from .config import ConfigError
+
+    rclpy.init(args=args)
+    node = None
+    executor = None
+    code = [0]
+    try:
+        node = factory()
+        executor = make_executor()
+        executor.add_node(node)
+
+        def finished() -> bool:
+            if exit_code is None:
+                return False
+            result = exit_code(node)
+            if result is not None:
+                code[0] = int(result)
+            return result is not None
+
+        spin_until_shutdown(executor, until=finished)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as err:
+        print(f"[{name}] error: {err}", file=sys.stderr)
+        code[0] = 2
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code[0]
