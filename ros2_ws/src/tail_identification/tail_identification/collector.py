@@ -31,12 +31,17 @@ class RigRecord:
     t_ns: np.ndarray
     strain_ue: np.ndarray
     excitation_force_ue_per_s2: np.ndarray
-    base_accel_g: np.ndarray
+    base_accel_m_s2: np.ndarray
     voltage_v: np.ndarray
 
     @property
     def t_s(self) -> np.ndarray:
         return self.t_ns * 1e-9
+
+    @property
+    def base_accel_g(self) -> np.ndarray:
+        """Base acceleration in g (published in m/s^2)."""
+        return self.base_accel_m_s2 / STANDARD_GRAVITY_M_S2
 
 
 class SampleCollector(Node):
@@ -64,7 +69,7 @@ class SampleCollector(Node):
         self._command[tail].setdefault(ns_from_stamp(msg.header.stamp), msg.effort[0])
 
     def _on_accel(self, msg: AccelStamped) -> None:
-        self._accel.setdefault(ns_from_stamp(msg.header.stamp), msg.accel.linear.z / STANDARD_GRAVITY_M_S2)
+        self._accel.setdefault(ns_from_stamp(msg.header.stamp), msg.accel.linear.z)
 
     def record(self) -> RigRecord:
         """Samples seen on every measured channel, aligned by stamp."""
@@ -76,6 +81,6 @@ class SampleCollector(Node):
             t_ns=np.array(stamps, dtype=np.int64),
             strain_ue=strain,
             excitation_force_ue_per_s2=force,
-            base_accel_g=np.array([self._accel[s] for s in stamps]),
+            base_accel_m_s2=np.array([self._accel[s] for s in stamps]),
             voltage_v=voltage,
         )

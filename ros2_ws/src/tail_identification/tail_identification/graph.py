@@ -13,6 +13,7 @@ for that tail).
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import subprocess
@@ -27,7 +28,7 @@ from tail_plant_sim.parameters import TAILS
 from tail_plant_sim.plant_node import PlantSimulatorNode
 from tail_plant_sim.ros_io import make_executor, tail_namespace
 
-__all__ = ["InProcessGraph", "ProcessGraph", "ros_args", "executable_path"]
+__all__ = ["InProcessGraph", "ProcessGraph", "NodeSpec", "node_specs", "ros_args", "executable_path"]
 
 
 def _overrides(params: Mapping[str, Any]) -> list[Parameter]:
@@ -98,11 +99,12 @@ class InProcessGraph:
             self.close()
             raise
 
-    def spin_until(self, condition: Callable[[], bool], timeout_s: float | None = None) -> bool:
-        """Spin until ``condition()`` or the plant is done; False on wall-clock timeout."""
+    def spin_until(self, condition: Callable[[], bool], timeout_s: float | None = None,
+                   stop_when_done: bool = True) -> bool:
+        """Spin until ``condition()`` (or, with ``stop_when_done``, the plant is done); False on timeout."""
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
         while not condition():
-            if self.plant.done:
+            if stop_when_done and self.plant.done:
                 return condition()
             if deadline is not None and time.monotonic() > deadline:
                 return False
@@ -137,6 +139,31 @@ def executable_path(package: str, executable: str) -> str:
     return path
 
 
+@dataclasses.dataclass(frozen=True)
+class NodeSpec:
+    """One process of the graph: what ``ros2 run`` / a launch file would start."""
+
+    name: str
+    package: str
+    executable: str
+    namespace: str | None
+    parameters: dict
+    use_sim_time: bool
+
+
+def node_specs(plant: Mapping[str, Any], generator: Mapping[str, Any] | None,
+               controllers: Mapping[str, Mapping[str, Any] | None]) -> list[NodeSpec]:
+    """The graph's processes in start order (controllers and generator first, the plant -- the clock -- last)."""
+    specs = [NodeSpec(f"{tail}_controller", "tail_controllers", "tail_controller", tail_namespace(tail),
+                      dict(controllers[tail]), True)
+             for tail in TAILS if controllers.get(tail) is not None]
+    if generator is not None:
+        specs.append(NodeSpec("excitation_generator", "tail_plant_sim", "excitation_generator", None,
+                              dict(generator), True))
+    specs.append(NodeSpec("plant_simulator", "tail_plant_sim", "plant_simulator", None, dict(plant), False))
+    return specs
+
+
 class ProcessGraph:
     """Each rig node in its own process, started from the installed executables.
 
@@ -152,14 +179,9 @@ class ProcessGraph:
         self.processes: dict[str, subprocess.Popen] = {}
         self._logs: list = []
         try:
-            for tail in TAILS:
-                if controllers.get(tail) is not None:
-                    self._start(f"{tail}_controller", "tail_controllers", "tail_controller",
-                                ros_args(controllers[tail], tail_namespace(tail), use_sim_time=True))
-            if generator is not None:
-                self._start("excitation_generator", "tail_plant_sim", "excitation_generator",
-                            ros_args(generator, use_sim_time=True))
-            self._start("plant_simulator", "tail_plant_sim", "plant_simulator", ros_args(plant))
+            for spec in node_specs(plant, generator, controllers):
+                self._start(spec.name, spec.package, spec.executable,
+                            ros_args(spec.parameters, spec.namespace, spec.use_sim_time))
         except BaseException:
             self.close()
             raise

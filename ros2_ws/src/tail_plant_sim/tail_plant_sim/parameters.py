@@ -65,7 +65,7 @@ class TailParameters:
         description="eta_i in the term eta_i u_i ab(t) (base acceleration in g)", unit="1/(s^2 g)", ge=0.0
     )
     actuator_gain_ue_per_s2_v: float = param(
-        description="K_i, control force per PZT volt (not reported by the dissertation; see the default file)",
+        description="K_i, control force per PZT volt (not reported; see README, Actuator authority)",
         unit="ue/(s^2 V)",
         gt=0.0,
     )

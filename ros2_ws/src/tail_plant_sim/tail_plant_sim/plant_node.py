@@ -133,6 +133,7 @@ class PlantSimulatorNode(Node):
         self.fault: EscapeFault | None = None
         self.done = False
         self._started_wall = 0.0
+        self._finished_wall = 0.0
         self._rate_mark = (time.monotonic(), 0)
         self._steps_per_s = 0.0
 
@@ -166,8 +167,11 @@ class PlantSimulatorNode(Node):
         missing = [t for t in self.settings.awaited_tails if self._command_sub[t].get_publisher_count() < 1]
         for t in missing:
             self._present[t] = False
+            self.counters[f"command_timeouts_{t}"] += 1
         if missing:
-            self.get_logger().warn(f"starting without controller(s) {', '.join(missing)}: holding 0 V")
+            self.get_logger().warn(
+                f"no {' or '.join(missing)} controller after {self.settings.startup_timeout_s:g} s: "
+                "starting without it, holding 0 V")
         if self.rig.current_segment() is None:
             if self.settings.wait_for_excitation:
                 self.get_logger().warn("no excitation program received: starting with zero excitation")
@@ -250,7 +254,7 @@ class PlantSimulatorNode(Node):
         Ctrl-C are served.
         """
         burst_end = None
-        while self.state == "running" and self.settings.mode == "lockstep":
+        while self.state == "running" and self.settings.mode == "lockstep" and self.context.ok():
             if self._published_k < self.rig.k:
                 # Sample k is not out yet: it needs a segment first.
                 if self.rig.needs_segment():
@@ -295,10 +299,14 @@ class PlantSimulatorNode(Node):
         self.fault = fault
         self.state = "faulted" if fault else "done"
         self.done = True
+        self._finished_wall = time.monotonic()
+        wall = self._finished_wall - self._started_wall
         if fault:
             self.get_logger().error(str(fault))
         else:
-            self.get_logger().info(f"run complete: {self.rig.k} samples, {self.rig.t_s:.3f} s of rig time")
+            self.get_logger().info(
+                f"run complete: {self.rig.k} samples, {self.rig.t_s:.3f} s of rig time in {wall:.3f} s wall "
+                f"({self.rig.k / wall:.0f} steps/s, real-time factor {self.rig.t_s / wall:.2f})")
         self._publish_diagnostics()
 
     def _watchdog(self) -> None:
@@ -364,10 +372,12 @@ class PlantSimulatorNode(Node):
             level, message = DiagnosticStatus.WARN, "inputs timed out or were rejected; see counters"
         else:
             level, message = DiagnosticStatus.OK, self.state
+        run_wall = (time.monotonic() if not self.done else self._finished_wall) - self._started_wall
         values = {
             "state": self.state,
             "mode": self.settings.mode,
             "sample": self.rig.k,
+            "run_wall_s": f"{run_wall:.6f}" if self._started_wall else "0",
             "rig_time_s": f"{self.rig.t_s:.6f}",
             "steps_per_s": f"{self._steps_per_s:.1f}",
             "real_time_factor": f"{rtf:.3f}",

@@ -166,6 +166,11 @@ def run_node(name: str, factory: Callable, args=None, exit_code: Callable | None
     except ConfigError as err:
         print(f"[{name}] error: {err}", file=sys.stderr)
         code[0] = 2
+    except Exception:
+        # A signal shuts the context down between two calls of a running callback, whose next
+        # publish then fails: that is the requested shutdown, not an error.
+        if rclpy.ok():
+            raise
     finally:
         if executor is not None:
             executor.shutdown()
