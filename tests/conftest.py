@@ -12,10 +12,12 @@ is destroyed or killed by the test's own context managers.
 
 from __future__ import annotations
 
+import fcntl
 import itertools
 import os
 import pathlib
 import sys
+import tempfile
 
 import pytest
 
@@ -27,16 +29,32 @@ for pkg in ("tail_plant_sim", "tail_controllers", "tail_identification"):
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
-# Domain ids 1..100 are usable on Linux with the default port mapping. Runs in
-# parallel on one machine start at different offsets (from the process id).
-_domains = itertools.count()
-_DOMAIN_BASE = os.getpid() % 100
+# Domain ids 1..100 are usable on Linux with the default port mapping. A test holds an exclusive
+# lock on its id for its whole duration, so test runs in parallel on one machine never share one.
+_LOCK_DIR = pathlib.Path(tempfile.gettempdir()) / "tail_testbed_ros_domains"
+_start = itertools.count(os.getpid() % 100)
 
 
 @pytest.fixture
-def ros_domain() -> int:
-    """A DDS domain id for this test alone."""
-    return 1 + (_DOMAIN_BASE + next(_domains)) % 100
+def ros_domain():
+    """A DDS domain id for this test alone (locked against concurrent test runs)."""
+    _LOCK_DIR.mkdir(exist_ok=True)
+    first = next(_start)
+    for i in range(100):
+        domain = 1 + (first + i) % 100
+        handle = open(_LOCK_DIR / f"{domain}.lock", "w")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        try:
+            yield domain
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+            handle.close()
+        return
+    pytest.fail("no free ROS domain id in 1..100 (all locked by other test runs)")
 
 
 def installed_executable(package: str, name: str) -> pathlib.Path:
