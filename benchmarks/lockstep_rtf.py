@@ -4,6 +4,9 @@ Measures, interleaved and repeated (the machine is shared and noisy; medians are
 
 * ``in_process``: plant, excitation generator and two pass-through controllers in one executor;
 * ``processes``: the same four nodes, each its own installed executable;
+* ``processes_laws``: the same, with two real controllers instead of the pass-through ones --
+  cubic velocity feedback on the right tail, positive position feedback on the left (the
+  controllers' default gains), each in its own process;
 * ``ping_pong``: the bound -- round trips per second between two processes that
   echo a ``sensor_msgs/JointState`` with the rig's QoS and executor. A lockstep
   step needs at least one such round trip (plant -> controllers -> plant).
@@ -21,9 +24,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -118,7 +123,11 @@ def in_process(rig_seconds: float, domain: int) -> float:
         return g.plant.rig.k / (g.plant._finished_wall - g.plant._started_wall)
 
 
-def processes(rig_seconds: float, domain: int) -> float:
+#: Controllers of the ``processes_laws`` configuration (parameters of each tail's controller node).
+LAWS = {"right": {"law": "cubic_velocity"}, "left": {"law": "ppf"}}
+
+
+def processes(rig_seconds: float, domain: int, controllers: dict | None = None) -> float:
     """Lockstep steps per second with each node in its own process (read from the plant's diagnostics)."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -143,14 +152,23 @@ def processes(rig_seconds: float, domain: int) -> float:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     plant = {"duration_s": rig_seconds, "shutdown_when_done": True}
     generator = {"amplitude_g": 3.0, "frequency_hz": 18.0}
+    logs = tempfile.mkdtemp(prefix="lockstep_rtf_")
     try:
-        with ProcessGraph(plant, generator, {"right": {}, "left": {}}, env=env) as g:
+        with ProcessGraph(plant, generator, controllers or {"right": {}, "left": {}}, env=env, log_dir=logs) as g:
             deadline = time.monotonic() + 600
-            while not final and time.monotonic() < deadline:
+            while not final and time.monotonic() < deadline and g.processes["plant_simulator"].poll() is None:
                 ex.spin_once(timeout_sec=0.05)
-        if not final:
-            raise RuntimeError("multi-process run did not report completion")
-        return int(final["sample"]) / float(final["run_wall_s"])
+            linger = time.monotonic() + 2.0
+            while not final and time.monotonic() < linger:
+                ex.spin_once(timeout_sec=0.05)
+        if final:
+            return int(final["sample"]) / float(final["run_wall_s"])
+        # The plant's last /diagnostics can be lost as its process exits: its log line has the same numbers.
+        with open(os.path.join(logs, "plant_simulator.log")) as f:
+            done = re.search(r"run complete: (\d+) samples, [\d.]+ s of rig time in ([\d.]+) s wall", f.read())
+        if done is None:
+            raise RuntimeError(f"multi-process run did not report completion (logs in {logs})")
+        return int(done.group(1)) / float(done.group(2))
     finally:
         ex.shutdown()
         node.destroy_node()
@@ -170,21 +188,25 @@ def main() -> None:
         _pong()
         return
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    runs = {"ping_pong": [], "in_process": [], "processes": []}
+    runs = {"ping_pong": [], "in_process": [], "processes": [], "processes_laws": []}
     for _ in range(args.repeats):
         runs["ping_pong"].append(ping_pong(args.round_trips, args.domain))
         runs["in_process"].append(in_process(args.rig_seconds, args.domain))
         runs["processes"].append(processes(args.rig_seconds, args.domain))
+        runs["processes_laws"].append(processes(args.rig_seconds, args.domain, LAWS))
     med = {k: statistics.median(v) for k, v in runs.items()}
     bound = med["ping_pong"]
-    print(f"lockstep at {SAMPLE_RATE_HZ:.0f} Hz, plant + generator + 2 pass-through controllers, "
+    print(f"lockstep at {SAMPLE_RATE_HZ:.0f} Hz, plant + generator + 2 controllers (pass-through unless named), "
           f"{args.repeats} interleaved runs of {args.rig_seconds:g} s rig time (median; all runs in brackets)")
     print(f"  ping-pong bound (2 processes): {bound:8.0f} round trips/s  "
           f"[{', '.join(f'{x:.0f}' for x in runs['ping_pong'])}]")
-    for key, label in (("in_process", "all in one process"), ("processes", "each in its own process")):
+    for key, label in (("in_process", "all in one process"), ("processes", "each in its own process"),
+                       ("processes_laws", "cubic + PPF, own processes")):
         rate = med[key]
-        print(f"  {label:24s}: {rate:8.0f} steps/s = {rate / SAMPLE_RATE_HZ:5.2f} x real time = "
+        print(f"  {label:26s}: {rate:8.0f} steps/s = {rate / SAMPLE_RATE_HZ:5.2f} x real time = "
               f"{rate / bound:4.2f} x the ping-pong bound  [{', '.join(f'{x:.0f}' for x in runs[key])}]")
+    print(f"  real controllers / pass-through controllers (each in its own process): "
+          f"{med['processes_laws'] / med['processes']:.2f}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"runs": runs, "median": med, "sample_rate_hz": SAMPLE_RATE_HZ}, f, indent=2)

@@ -51,10 +51,13 @@ def _table(title: str, rows: list[str]) -> str:
 
 
 def reference() -> str:
+    from tail_controllers.settings import ControllerSettings, ControllerSetup, default_settings, default_setup
     from tail_plant_sim.excitation_node import GeneratorSettings
     from tail_plant_sim.parameters import PlantParameters, load_plant_parameters
     from tail_plant_sim.plant_node import PlantNodeSettings
     from tail_plant_sim.rig import RigConfig, load_rig_config
+
+    plant, rig = load_plant_parameters(), load_rig_config()
 
     parts = [
         "#### plant_simulator (`tail_plant_sim`)",
@@ -94,18 +97,53 @@ def reference() -> str:
         "| direction | topic | type | content |",
         "|---|---|---|---|",
         "| sub | `strain` | `sensor_msgs/JointState` | the tail's samples |",
+        "| sub | `/excitation/segments` | `std_msgs/String` | program segments: `controller` events, excitation "
+        "frequency (transient local) |",
         "| pub | `command` | `sensor_msgs/JointState` | `effort[0]` PZT voltage (V), stamped with the sample "
-        "it answers |",
+        "it answers (the watchdog's 0 V: 1 ns after the last sample) |",
+        "| pub | `power` | `geometry_msgs/Vector3Stamped` | `x` P = V C dV/dt, `y` mean \\|P\\|, `z` peak \\|P\\| "
+        "over `power.window_s` (W), stamped with the sample |",
+        "| pub | `/diagnostics` | `diagnostic_msgs/DiagnosticArray` | law, saturation time, limit hits, invalid "
+        "samples, watchdog trips, power, events |",
+        "| service | `enable` | `std_srvs/SetBool` | law output on/off, ramped over `transfer_time_s` (bumpless) |",
         "",
-        "Parameters:",
-        "",
-        "| parameter | default | unit | accepted | meaning |",
-        "|---|---|---|---|---|",
-        "| `tail` | `''` | - | right, left or empty | which tail; empty = from the namespace |",
-        "| `law` | `'zero'` | - | zero | control law (zero: open loop, answers 0 V) |",
-        "",
-    ]
+        _table("Run-time parameters (changeable while running and by program `controller` events; defaults of the "
+               "right tail, from the plant and rig files):",
+               _rows(ControllerSettings, "", default_settings("right", plant, rig))),
+        _table("Fixed at start (read-only):", [
+            "| `tail` | `''` | - | right, left or empty | which tail; empty = from the namespace |",
+            "| `model_file` | `''` | - | path | plant parameter file the defaults come from; empty = the shipped one |",
+            "| `rig_file` | `''` | - | path | rig file the defaults come from; empty = the shipped one |",
+        ] + _rows(ControllerSetup, "", default_setup("right", plant, rig))),
+    ] + _bag_nodes()
     return "\n".join(parts)
+
+
+def _bag_nodes() -> list[str]:
+    """The bag recorder and player (tail_identification)."""
+    from tail_identification.bag_player import PlayerSettings
+    from tail_identification.bag_recorder import RecorderSettings
+
+    return [
+        "#### bag_recorder (`tail_identification`)",
+        "",
+        "| direction | topic | type | content |",
+        "|---|---|---|---|",
+        "| sub | `topics` (default: every rig topic and `/parameter_events`), or all with `all_topics` | any | "
+        "serialized bytes into the bag (MCAP segments, rosbag2 layout) |",
+        "| service | `~/stop` | `std_srvs/Trigger` | clean stop: take everything published before it, close the bag |",
+        "| service | `~/status` | `std_srvs/Trigger` | JSON counters: received, written, dropped, queue, segments |",
+        "",
+        _table("Parameters:", _rows(RecorderSettings)),
+        "#### bag_player (`tail_identification`)",
+        "",
+        "| direction | topic | type | content |",
+        "|---|---|---|---|",
+        "| pub | the bag's topics (`topics` filters) | as recorded | recorded bytes at bag timing / `rate` |",
+        "| pub | `/clock` | `rosgraph_msgs/Clock` | the bag's own `/clock`, or generated from bag time (`clock`) |",
+        "",
+        _table("Parameters:", _rows(PlayerSettings)),
+    ]
 
 
 def main() -> None:

@@ -211,8 +211,25 @@ def _start(exe, *args, env):
                             start_new_session=True)
 
 
+def _wait_for_nodes(names, domain, procs, timeout_s=60.0):
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = Node("startup_watcher", context=context)
+    try:
+        deadline = time.monotonic() + timeout_s
+        while not names <= set(node.get_node_names()):
+            assert time.monotonic() < deadline, f"nodes not up after {timeout_s} s: {node.get_node_names()}"
+            assert all(p.poll() is None for p in procs), [p.communicate() for p in procs if p.poll() is not None]
+            time.sleep(0.1)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_executables_shut_down_cleanly(sig, ros_env, program_file):
+def test_executables_shut_down_cleanly(sig, ros_domain, ros_env, program_file):
     procs = [
         _start(installed_executable("tail_plant_sim", "plant_simulator"), "--ros-args", "-p",
                "wait_for_controllers:=none", env=ros_env),
@@ -222,7 +239,10 @@ def test_executables_shut_down_cleanly(sig, ros_env, program_file):
                "__ns:=/right_tail", env=ros_env),
     ]
     try:
-        time.sleep(3.0)
+        # Signal only once every node is up in the ROS graph (rclpy's handlers are installed by then);
+        # a fixed sleep would race the imports on a loaded machine.
+        _wait_for_nodes({"plant_simulator", "excitation_generator", "tail_controller"}, ros_domain, procs)
+        time.sleep(0.5)
         assert all(p.poll() is None for p in procs), [p.communicate() for p in procs if p.poll() is not None]
         for p in procs:
             p.send_signal(sig)

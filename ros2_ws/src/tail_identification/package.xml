@@ -12,6 +12,9 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>tail_plant_sim</exec_depend>
   <exec_depend>tail_controllers</exec_depend>
   <exec_depend>launch</exec_depend>

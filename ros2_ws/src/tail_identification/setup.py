@@ -12,6 +12,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob.glob("config/*.yaml")),
+        ("share/" + package_name + "/config/experiments", glob.glob("config/experiments/*.yaml")),
         ("share/" + package_name + "/launch", glob.glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
@@ -23,6 +24,13 @@ setup(
     entry_points={
         "console_scripts": [
             "main_job = tail_identification.main_job:main",
+            "bag_recorder = tail_identification.bag_recorder:main",
+            "bag_player = tail_identification.bag_player:main",
+            "bag_info = tail_identification.bag_reader:main",
+            "run_experiment = tail_identification.experiment:main",
+            "response_curves = tail_identification.response_curves:main_curves",
+            "attractor_census = tail_identification.response_curves:main_census",
+            "response_overlay = tail_identification.response_curves:main_overlay",
         ],
     },
 )

@@ -1,25 +1,67 @@
 """tail_controller: one tail's controller node (run one per tail, in its namespace).
 
-Subscribes ``strain`` and publishes ``command`` relative to its namespace
-(``/right_tail`` or ``/left_tail``). Each strain sample is answered with a
-command stamped with that sample's time -- the rig's lockstep contract. A
-sample received again (the plant re-sends an unanswered sample) is answered
-with the same command without stepping the law again, so a re-send never
-changes the result.
+Thin: the per-sample computation is :class:`tail_controllers.core.TailControllerCore`,
+the same object the ROS-free simulation runs. Relative to its namespace
+(``/right_tail`` or ``/left_tail``) the node
+
+* subscribes ``strain`` and answers each sample on ``command`` with a
+  command stamped with that sample's time (the rig's lockstep contract); a
+  sample received again (the plant re-sends an unanswered sample) is answered
+  with the same command without stepping the law again;
+* subscribes ``/excitation/segments`` (transient local): the program's
+  ``controller`` events and the excitation frequency. A sample is answered
+  only once a segment covering its stamp has arrived, so an event is applied
+  at exactly the first sample at or after its time, whatever the arrival
+  order of the two topics; a sample waits at most ``segment_wait_s`` (then it
+  is answered and the node stops waiting until a segment arrives again: a
+  rig without a generator is never held up);
+* publishes ``power`` (``geometry_msgs/Vector3Stamped``, stamped with the
+  sample: ``x`` instantaneous power P = V C dV/dt, ``y`` mean |P| and ``z``
+  peak |P| over ``power.window_s``, all in W) every
+  ``power.publish_every_samples`` samples;
+* serves ``enable`` (``std_srvs/SetBool``): the law's output on/off, ramped
+  over ``transfer_time_s`` (bumpless), the ``enabled`` parameter follows;
+* publishes ``/diagnostics``: saturation time, amplitude and slew limit hits,
+  invalid samples, watchdog trips, power, events -- periodically and at once
+  when an invalid sample or a watchdog trip occurs;
+* runs the watchdog on the wall clock: when no strain has arrived for
+  ``safety.watchdog_timeout_s`` it publishes 0 V, stamped 1 ns after the last
+  sample it answered (a command after that sample, answering none: a lockstep
+  plant ignores it, a rig bridge applies it).
+
+Parameters: :class:`~tail_controllers.settings.ControllerSetup` (read-only)
+and :class:`~tail_controllers.settings.ControllerSettings` (changeable while
+running; each change is validated and a bad one refused with its reason).
 """
 
 from __future__ import annotations
 
-from rclpy.node import Node
-from sensor_msgs.msg import JointState
-from tail_plant_sim.config import ConfigError
-from tail_plant_sim.parameters import TAILS
-from tail_plant_sim.ros_io import LOCKSTEP_QOS, ns_from_stamp, run_node
-from tail_plant_sim.ros_params import declare_value
+import math
+import time
 
-from .laws import LAWS
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Vector3Stamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import SetBool
+from tail_plant_sim.config import ConfigError, flatten, to_mapping
+from tail_plant_sim.parameters import TAILS, load_plant_parameters
+from tail_plant_sim.ros_io import LATCHED_QOS, LOCKSTEP_QOS, SEGMENTS_TOPIC, ns_from_stamp, run_node, stamp_from_ns
+from tail_plant_sim.ros_params import config_from_node, declare_config, declare_value
+from tail_plant_sim.segments import decode
+
+from .core import TailControllerCore
+from .safety import Watchdog
+from .settings import ControllerSettings, ControllerSetup, default_settings, default_setup, with_parameters
 
 __all__ = ["TailControllerNode", "tail_from_namespace", "main"]
+
+#: Least wall time between two /diagnostics published at once for new invalid samples.
+URGENT_DIAGNOSTICS_MIN_PERIOD_S = 0.1
 
 
 def tail_from_namespace(namespace: str) -> str | None:
@@ -32,7 +74,7 @@ def tail_from_namespace(namespace: str) -> str | None:
 
 
 class TailControllerNode(Node):
-    """Answers each strain sample of its tail with a stamped command."""
+    """Answers each strain sample of its tail with a stamped, safety-limited command (module docstring)."""
 
     def __init__(self, **kwargs):
         super().__init__("tail_controller", **kwargs)
@@ -43,24 +85,194 @@ class TailControllerNode(Node):
                 f"tail = {tail!r} and namespace {self.get_namespace()!r} name no tail; "
                 "run in namespace /right_tail or /left_tail, or set tail:=right|left"
             )
-        law = declare_value(self, "law", "zero", f"control law, one of: {', '.join(LAWS)}")
-        if law not in LAWS:
-            raise ConfigError(f"law = {law!r} is unknown; accepted: {', '.join(LAWS)}")
-        self.law = LAWS[law]()
+        model_file = declare_value(self, "model_file", "", "plant parameter file the defaults come from; "
+                                   "empty = the shipped one", read_only=True)
+        rig_file = declare_value(self, "rig_file", "", "rig file the defaults come from; empty = the shipped one",
+                                 read_only=True)
+        from tail_plant_sim.rig import load_rig_config  # (scipy: loaded once rclpy handles signals)
+
+        plant = load_plant_parameters(model_file or None)
+        rig = load_rig_config(rig_file or None)
+        declare_config(self, "", default_setup(self.tail, plant, rig), read_only=True)
+        declare_config(self, "", default_settings(self.tail, plant, rig), read_only=False)
+        self.setup: ControllerSetup = config_from_node(self, "", ControllerSetup)
+        self.core = TailControllerCore(self.tail, self.setup, config_from_node(self, "", ControllerSettings))
+        self._runtime_names = set(flatten(to_mapping(self.core.settings)))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
         self._command = JointState(name=[f"{self.tail}_tail"])
         self._command.header.frame_id = f"{self.tail}_tail_pzt"
-        self._last_stamp_ns = None
+        self._power = Vector3Stamped()
+        self._power.header.frame_id = f"{self.tail}_tail_pzt"
+        self._last_stamp_ns: int | None = None
+        self._pending: list[JointState] = []
+        self._pending_since = 0.0
+        self._awaiting_segments = True
+        self._watchdog = Watchdog(self.setup.safety.watchdog_timeout_s)
+        self.counters = {"stale_samples": 0, "bad_segments": 0, "segment_wait_timeouts": 0}
+        self._reported = (0, 0)  # (invalid samples, applied events) already reported
+        self._last_urgent = 0.0
+
         self._pub = self.create_publisher(JointState, "command", LOCKSTEP_QOS)
+        self._power_pub = self.create_publisher(Vector3Stamped, "power", 10)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(JointState, "strain", self._on_strain, LOCKSTEP_QOS)
+        self.create_subscription(String, SEGMENTS_TOPIC, self._on_segment, LATCHED_QOS)
+        self.create_service(SetBool, "enable", self._on_enable)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(min(0.05, self.setup.safety.watchdog_timeout_s / 10.0), self._tick, clock=steady)
+        self.create_timer(self.setup.diagnostics_period_s, self._publish_diagnostics, clock=steady)
+        self.get_logger().info(f"{self.tail} tail: law {self.core.settings.law}, "
+                               f"{'enabled' if self.core.settings.enabled else 'disabled'}, "
+                               f"limits +/-{self.setup.safety.voltage_limit_v:g} V, "
+                               f"{self.setup.safety.slew_limit_v_per_s:g} V/s")
+
+    # -- parameters and the enable service ------------------------------------------------
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        changes = {p.name: p.value for p in params if p.name in self._runtime_names}
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            settings = with_parameters(self.core.settings, changes, self.setup)
+        except ConfigError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        self.core.configure(settings)
+        return SetParametersResult(successful=True)
+
+    def _mirror_parameters(self) -> None:
+        """Make the ROS parameters show the core's settings (after a program event or the service)."""
+        wanted = flatten(to_mapping(self.core.settings))
+        changed = [Parameter(name, value=value) for name, value in wanted.items()
+                   if self.get_parameter(name).value != value]
+        if changed:
+            self.set_parameters(changed)
+
+    def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        self.core.set_enabled(request.data)
+        self._mirror_parameters()
+        response.success = True
+        response.message = (f"{self.tail} controller {'enabled' if request.data else 'disabled'} "
+                            f"(ramp {self.core.settings.transfer_time_s:g} s)")
+        return response
+
+    # -- inputs ---------------------------------------------------------------------------
+    def _on_segment(self, msg: String) -> None:
+        try:
+            segment = decode(msg.data)
+        except ConfigError as err:
+            self.counters["bad_segments"] += 1
+            self.get_logger().error(f"rejected excitation segment: {err}")
+            return
+        try:
+            self.core.push_segment(segment)
+        except ConfigError as err:
+            self.get_logger().error(str(err))
+            self._publish_diagnostics()
+        self._awaiting_segments = True
+        self._drain(force=False)
 
     def _on_strain(self, msg: JointState) -> None:
+        now = time.monotonic()
+        self._watchdog.feed(now)
         stamp_ns = ns_from_stamp(msg.header.stamp)
-        if stamp_ns != self._last_stamp_ns:
-            voltage = self.law.step(stamp_ns * 1e-9, msg.position[0]) if msg.position else 0.0
-            self._command.effort = [voltage]
-            self._command.header.stamp = msg.header.stamp
-            self._last_stamp_ns = stamp_ns
+        if stamp_ns == self._last_stamp_ns:
+            self._pub.publish(self._command)
+            return
+        newest = ns_from_stamp(self._pending[-1].header.stamp) if self._pending else self._last_stamp_ns
+        if newest is not None and stamp_ns <= newest:
+            if stamp_ns < newest:  # (equal: a re-send of the sample that is waiting for its segment)
+                self.counters["stale_samples"] += 1
+            return
+        if not self._pending and (not self._awaiting_segments or self.core.covers(stamp_ns)):
+            self._answer(msg, stamp_ns)  # the usual case: nothing waiting, the segment is here
+            return
+        if not self._pending:
+            self._pending_since = now
+        self._pending.append(msg)
+        self._drain(force=False)
+
+    def _drain(self, force: bool) -> None:
+        """Answer the waiting samples whose segment has arrived (all of them with ``force``)."""
+        while self._pending:
+            msg = self._pending[0]
+            stamp_ns = ns_from_stamp(msg.header.stamp)
+            if not force and self._awaiting_segments and not self.core.covers(stamp_ns):
+                return
+            self._pending.pop(0)
+            self._pending_since = time.monotonic()
+            self._answer(msg, stamp_ns)
+
+    def _answer(self, msg: JointState, stamp_ns: int) -> None:
+        strain = msg.position[0] if msg.position else math.nan
+        voltage = self.core.step(stamp_ns, strain)
+        self._command.header.stamp = msg.header.stamp
+        self._command.effort = [voltage]
+        self._last_stamp_ns = stamp_ns
         self._pub.publish(self._command)
+        core = self.core
+        if core.samples % self.setup.power.publish_every_samples == 0:
+            self._power.header.stamp = msg.header.stamp
+            v = self._power.vector
+            v.x, v.y, v.z = core.power.power_w, core.power.mean_abs_power_w, core.power.peak_power_w
+            self._power_pub.publish(self._power)
+        if (core.safety.invalid_samples, core.applied_events) != self._reported:
+            self._report_news()
+
+    def _report_news(self) -> None:
+        invalid, applied = self._reported
+        core = self.core
+        if core.applied_events != applied:
+            self.get_logger().info(f"applied controller event(s) at t = {self._last_stamp_ns * 1e-9:.4f} s: "
+                                   f"law {core.settings.law}, {'enabled' if core.settings.enabled else 'disabled'}")
+            self._mirror_parameters()
+        if core.safety.invalid_samples != invalid:
+            now = time.monotonic()
+            if now - self._last_urgent < URGENT_DIAGNOSTICS_MIN_PERIOD_S:
+                return  # reported again at the next chance
+            self._last_urgent = now
+            self.get_logger().warn(f"invalid strain sample (NaN, inf or beyond +/-{self.setup.safety.max_strain_ue:g} "
+                                   f"ue): commanding 0 V ({core.safety.invalid_samples} so far)")
+            self._publish_diagnostics()
+        self._reported = (core.safety.invalid_samples, core.applied_events)
+
+    # -- wall-clock supervision -------------------------------------------------------------
+    def _tick(self) -> None:
+        now = time.monotonic()
+        if self._pending and now - self._pending_since >= self.setup.segment_wait_s:
+            self.counters["segment_wait_timeouts"] += 1
+            t_s = ns_from_stamp(self._pending[0].header.stamp) * 1e-9
+            self.get_logger().warn(f"no excitation segment covers t = {t_s:.4f} s after "
+                                   f"{self.setup.segment_wait_s:g} s: answering without it")
+            self._awaiting_segments = False
+            self._drain(force=True)
+        if self._watchdog.expired(now):
+            self.core.watchdog_trip()
+            if self._last_stamp_ns is not None:  # (before the first answer the actuator is at 0 V already)
+                zero = JointState(name=list(self._command.name), effort=[0.0])
+                zero.header.frame_id = self._command.header.frame_id
+                zero.header.stamp = stamp_from_ns(self._last_stamp_ns + 1)
+                self._pub.publish(zero)
+            self.get_logger().warn(f"no strain for {self.setup.safety.watchdog_timeout_s:g} s: commanding 0 V")
+            self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        status = self.core.status()
+        s = self.core.safety
+        if self._watchdog.tripped:
+            level, message = DiagnosticStatus.ERROR, "strain stopped: 0 V (watchdog)"
+        elif s.invalid_samples or self.core.rejected_events or self.counters["bad_segments"]:
+            level, message = DiagnosticStatus.WARN, "invalid strain or rejected events/segments; see counters"
+        elif s.amplitude_limit_hits:
+            level, message = DiagnosticStatus.WARN, "voltage limited; see saturation_time_s"
+        else:
+            level, message = DiagnosticStatus.OK, "running"
+        values = {**status, **self.counters, "voltage_limit_v": self.setup.safety.voltage_limit_v}
+        msg = DiagnosticArray(status=[DiagnosticStatus(
+            level=level, name=f"tail_controller: {self.tail}", message=message, hardware_id=f"{self.tail}_tail_pzt",
+            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])])
+        if self._last_stamp_ns is not None:
+            msg.header.stamp = stamp_from_ns(self._last_stamp_ns)
+        self._diag_pub.publish(msg)
 
 
 def main(args=None) -> None:

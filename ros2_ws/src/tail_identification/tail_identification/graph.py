@@ -13,6 +13,7 @@ for that tail).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import signal
@@ -28,7 +29,10 @@ from tail_plant_sim.parameters import TAILS
 from tail_plant_sim.plant_node import PlantSimulatorNode
 from tail_plant_sim.ros_io import make_executor, tail_namespace
 
-__all__ = ["InProcessGraph", "ProcessGraph", "NodeSpec", "node_specs", "ros_args", "executable_path"]
+from .collector import SampleCollector
+
+__all__ = ["InProcessGraph", "ProcessGraph", "NodeSpec", "node_specs", "ros_args", "executable_path",
+           "local_collector"]
 
 
 def _overrides(params: Mapping[str, Any]) -> list[Parameter]:
@@ -129,6 +133,29 @@ class InProcessGraph:
         self.close()
 
 
+@contextlib.contextmanager
+def local_collector(domain_id: int | None = None):
+    """A :class:`SampleCollector` in this process, on its own context and executor: ``(collector, executor)``.
+
+    What records a :class:`ProcessGraph`'s run (spin the executor while the processes run); every
+    part is destroyed on exit.
+    """
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    collector = executor = None
+    try:
+        collector = SampleCollector(context=context)
+        executor = make_executor(context)
+        executor.add_node(collector)
+        yield collector, executor
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if collector is not None:
+            collector.destroy_node()
+        rclpy.shutdown(context=context)
+
+
 def executable_path(package: str, executable: str) -> str:
     """Installed path ``<prefix>/lib/<package>/<executable>`` found through the ament index."""
     from ament_index_python.packages import get_package_prefix
@@ -194,6 +221,21 @@ class ProcessGraph:
             self._logs.append(out)
         self.processes[name] = subprocess.Popen([executable_path(package, executable), *args], env=self.env,
                                                 stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+
+    def spin_until_plant_exits(self, executor, timeout_s: float, linger_s: float = 1.0) -> int | None:
+        """Spin ``executor`` (this process's own nodes, e.g. a collector) until the plant process exits.
+
+        Then keeps spinning ``linger_s`` so that the last messages arrive. Returns the plant's exit
+        code, None if it is still running after ``timeout_s``.
+        """
+        plant = self.processes["plant_simulator"]
+        deadline = time.monotonic() + timeout_s
+        while plant.poll() is None and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        end = time.monotonic() + linger_s
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        return plant.poll()
 
     def wait_plant(self, timeout_s: float) -> int | None:
         """Wait for the plant process to exit (it does with ``shutdown_when_done``); its exit code."""

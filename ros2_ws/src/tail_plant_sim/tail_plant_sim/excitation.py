@@ -23,10 +23,16 @@ A program is a YAML document::
           at_s: 1.0
           tail: right
           strain_ue: 5.0
+        - kind: controller    # the tails' controllers change at that instant
+          at_s: 20.0
+          tail: both          # right | left | both
+          enabled: true       # optional: switch the law's output on/off (bumpless)
+          parameters:         # optional: controller-node parameters to set
+            law: cubic_velocity
 
 Step kinds: ``sine``, ``frequency_sweep``, ``amplitude_sweep``, ``random``,
-``quiet``; event kinds: ``pluck``, ``hammer``. Every field is listed, with its
-unit and range, in the dataclasses below. A sine keeps its phase continuous
+``quiet``; event kinds: ``pluck``, ``hammer``, ``controller``. Every field is
+listed, with its unit and range, in the dataclasses below. A sine keeps its phase continuous
 across steps (a signal generator retuned in place) unless a step sets
 ``phase_rad``.
 
@@ -48,7 +54,7 @@ from scipy import signal
 
 from .config import ConfigError, from_mapping, param, to_mapping, validate
 from .parameters import TAILS
-from .segments import OPEN_END, OUTPUTS, Event, Segment, StepInfo
+from .segments import OPEN_END, OUTPUTS, Event, Segment, StepInfo, check_controller_event
 
 __all__ = [
     "SineStep",
@@ -58,6 +64,7 @@ __all__ = [
     "QuietStep",
     "PluckEvent",
     "HammerEvent",
+    "ControllerEvent",
     "ExcitationProgram",
     "load_program",
     "program_from_mapping",
@@ -214,6 +221,75 @@ class HammerEvent:
         return out
 
 
+#: Tails a controller event may name.
+CONTROLLER_EVENT_TAILS = TAILS + ("both",)
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerEvent:
+    """Change a tail's controller at one instant: switch its law's output on/off and/or set parameters.
+
+    Applied by the controller at the first sample whose stamp is >= ``at_s``,
+    before that sample's command (deterministic in lockstep). In a file,
+    ``parameters`` is a mapping of controller-node parameter names to
+    values (JSON scalars); here it is a tuple of (name, value) pairs. The
+    controller refuses unknown names and bad values (tail_controllers.settings).
+    """
+
+    at_s: float = param(description="program time of the change", unit="s", ge=0.0)
+    tail: str = param(description="which controller: right, left or both", choices=CONTROLLER_EVENT_TAILS)
+    enabled: bool | None = param(None, description="switch the law's output on/off (bumpless); omitted = unchanged")
+    parameters: tuple = param((), description="controller-node parameters set at that instant, (name, value) pairs")
+    kind: str = param("controller", description="event kind", choices=("controller",))
+
+    def __post_init__(self) -> None:
+        if isinstance(self.at_s, bool) or not isinstance(self.at_s, (int, float)) or not (
+                math.isfinite(self.at_s) and self.at_s >= 0.0):
+            raise ConfigError(f"at_s = {self.at_s!r} is out of range; accepted: >= 0 (s)")
+        object.__setattr__(self, "at_s", float(self.at_s))
+        if self.tail not in CONTROLLER_EVENT_TAILS:
+            raise ConfigError(f"tail = {self.tail!r} is not accepted; accepted: one of "
+                              + ", ".join(repr(t) for t in CONTROLLER_EVENT_TAILS))
+        if self.kind != "controller":
+            raise ConfigError(f"kind = {self.kind!r}; accepted: 'controller'")
+        object.__setattr__(self, "parameters", tuple(tuple(p) for p in self.parameters))
+        check_controller_event(TAILS[0], self.enabled, self.parameters, "controller event")
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], where: str) -> "ControllerEvent":
+        """Build from a program file's event mapping, strictly (unknown fields are refused)."""
+        allowed = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(data) - set(allowed))
+        if unknown:
+            raise ConfigError(f"unknown field {where}.{unknown[0]}; accepted fields: {', '.join(sorted(allowed))}")
+        for name in ("at_s", "tail"):
+            if name not in data:
+                raise ConfigError(f"missing field {where}.{name}")
+        parameters = data.get("parameters") or {}
+        if not isinstance(parameters, Mapping):
+            raise ConfigError(f"{where}.parameters must be a mapping of parameter names to values")
+        try:
+            return cls(at_s=data["at_s"], tail=data["tail"], enabled=data.get("enabled"),
+                       parameters=tuple(parameters.items()))
+        except ConfigError as err:
+            raise ConfigError(f"{where}.{err}".replace(f"{where}.controller event: ", f"{where}: ")) from None
+
+    def events(self) -> list[Event]:
+        """One segment event per tail named."""
+        tails = TAILS if self.tail == "both" else (self.tail,)
+        return [Event("controller", _ns(self.at_s), t, enabled=self.enabled, parameters=self.parameters)
+                for t in tails]
+
+    def to_mapping(self) -> dict:
+        """The mapping a program file holds (inverse of :meth:`from_mapping`)."""
+        out: dict = {"kind": self.kind, "at_s": self.at_s, "tail": self.tail}
+        if self.enabled is not None:
+            out["enabled"] = self.enabled
+        if self.parameters:
+            out["parameters"] = dict(self.parameters)
+        return out
+
+
 STEP_KINDS = {
     "sine": SineStep,
     "frequency_sweep": FrequencySweepStep,
@@ -221,7 +297,7 @@ STEP_KINDS = {
     "random": RandomStep,
     "quiet": QuietStep,
 }
-EVENT_KINDS = {"pluck": PluckEvent, "hammer": HammerEvent}
+EVENT_KINDS = {"pluck": PluckEvent, "hammer": HammerEvent, "controller": ControllerEvent}
 
 
 def _grid(start: float, stop: float, step: float, direction: str) -> list[float]:
@@ -242,7 +318,7 @@ class ExcitationProgram:
     tail_gain: tuple[float, ...] = param((1.0, 1.0), description="exciter drive of (right, left) per unit amplitude")
     tail_phase_rad: tuple[float, ...] = param((0.0, 0.0), description="exciter phase of (right, left)", unit="rad")
     steps: tuple = param((), description="steps, run in order")
-    events: tuple = param((), description="plucks and hammer hits at absolute program times")
+    events: tuple = param((), description="plucks, hammer hits and controller changes at absolute program times")
 
     def __post_init__(self) -> None:
         if self.output not in OUTPUTS:
@@ -327,6 +403,8 @@ class _Expansion:
             if isinstance(e, PluckEvent):
                 hits.append(Event("pluck", _ns(e.at_s), e.tail, strain_ue=e.strain_ue,
                                   velocity_ue_per_s=e.velocity_ue_per_s))
+            elif isinstance(e, ControllerEvent):
+                hits.extend(e.events())
             else:
                 hits.extend(e.hits())
         self.events = sorted(hits, key=lambda ev: ev.t_ns)
@@ -445,7 +523,10 @@ def program_from_mapping(data: Mapping[str, Any], *, where: str = "excitation_pr
                 raise ConfigError(f"{here} needs a kind; accepted: {', '.join(kinds)}")
             if item["kind"] not in kinds:
                 raise ConfigError(f"{here}.kind = {item['kind']!r} is unknown; accepted: {', '.join(kinds)}")
-            out.append(from_mapping(kinds[item["kind"]], item, where=here, require_all=False))
+            if kinds[item["kind"]] is ControllerEvent:
+                out.append(ControllerEvent.from_mapping(item, here))
+            else:
+                out.append(from_mapping(kinds[item["kind"]], item, where=here, require_all=False))
         return tuple(out)
 
     fields = {k: v for k, v in data.items() if k not in ("steps", "events")}
@@ -507,7 +588,7 @@ def program_to_mapping(program: ExcitationProgram) -> dict:
         "tail_gain": dict(zip(TAILS, program.tail_gain)),
         "tail_phase_rad": dict(zip(TAILS, program.tail_phase_rad)),
         "steps": [item(s) for s in program.steps],
-        "events": [item(e) for e in program.events],
+        "events": [e.to_mapping() if isinstance(e, ControllerEvent) else item(e) for e in program.events],
     }
 
 

@@ -28,7 +28,7 @@ from .config import ConfigError, from_mapping, load_document, param, validate
 from .integrator import minimum_rate_hz, rk4_step
 from .model import EscapeFault, ModelCoefficients, escape_limits_ue, tail_index
 from .parameters import TAILS, PlantParameters
-from .segments import Segment, hammer_force, segment_forcing
+from .segments import Segment, hammer_force, hammer_impulse, segment_forcing
 from .sensors import AccelerometerChannel, BridgeConfig, ForceChannel, LowPassConfig, StrainGageChannel
 
 __all__ = ["RigConfig", "Sample", "RigSimulator", "load_rig_config"]
@@ -235,7 +235,7 @@ class RigSimulator:
                 self.state = tuple(state)
         t = t_ns * 1e-9
         ab, d1, d2 = self._excitation()(t)
-        h1, h2 = self._hammer(t)
+        h1, h2 = self._hammer_measured(t)
         u1, _, u2, _ = self.state
         return Sample(
             k=self.k,
@@ -244,6 +244,20 @@ class RigSimulator:
             excitation_force_ue_per_s2=(self._force[0](d1 + h1), self._force[1](d2 + h2)),
             base_accel_g=self._accel(ab),
         )
+
+    def _hammer_measured(self, t: float) -> tuple[float, float]:
+        """Hammer force as the load cell reports it at t: its mean over the sample interval centred on t.
+
+        A pulse of a few samples would lose its area if sampled at instants
+        (2 ms at 0.5 ms samples: about 5 % of an FRF's scale); averaging it
+        over the interval is an ideal anti-aliasing pre-filter for the pulse,
+        keeps its impulse exactly and adds no delay.
+        """
+        f = [0.0, 0.0]
+        half = 0.5 * self.period_ns * 1e-9
+        for event in self._pulses:
+            f[tail_index(event.tail)] += hammer_impulse(event, t - half, t + half) / (2.0 * half)
+        return f[0], f[1]
 
     def _hammer(self, t: float) -> tuple[float, float]:
         f = [0.0, 0.0]

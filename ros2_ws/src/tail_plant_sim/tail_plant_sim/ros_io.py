@@ -10,6 +10,9 @@ topic                      type                            content
                                                            on the tail (ue/s^2); stamp = t_k
 ``<tail>_tail/command``    ``sensor_msgs/JointState``      ``effort[0]`` PZT voltage (V); stamp = the
                                                            t_k of the strain sample it answers
+``<tail>_tail/power``      ``geometry_msgs/Vector3Stamped`` PZT power (W): ``x`` V C dV/dt, ``y`` mean
+                                                           and ``z`` peak |P| over a window
+``<tail>_tail/enable``     ``std_srvs/SetBool`` (service)  the controller's law output on/off
 ``/base/accel``            ``geometry_msgs/AccelStamped``  ``accel.linear.z`` base acceleration, m/s^2
 ``/clock``                 ``rosgraph_msgs/Clock``         rig time (the plant is the clock)
 ``/excitation/segments``   ``std_msgs/String``             JSON excitation segments (see segments.py)
@@ -40,6 +43,8 @@ __all__ = [
     "LATCHED_QOS",
     "strain_topic",
     "command_topic",
+    "power_topic",
+    "enable_service",
     "tail_namespace",
     "BASE_ACCEL_TOPIC",
     "SEGMENTS_TOPIC",
@@ -51,10 +56,13 @@ __all__ = [
     "spin_until_shutdown",
 ]
 
-#: Samples and commands: reliable (lockstep must not lose a sample), volatile.
+#: Samples and commands: reliable (lockstep must not lose a sample), volatile. The depth is the
+#: publisher's retransmission history: a subscriber the lockstep does not wait for (a bag recorder in
+#: another process, starved of CPU for a while) still gets every sample if it falls behind by less than
+#: this many (2.5 s of rig time at 2 kHz); history is allocated as it is used.
 LOCKSTEP_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=100,
+    depth=5000,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
@@ -86,6 +94,16 @@ def strain_topic(tail: str) -> str:
 def command_topic(tail: str) -> str:
     """Absolute actuator-command topic of a tail."""
     return f"{tail_namespace(tail)}/command"
+
+
+def power_topic(tail: str) -> str:
+    """Absolute actuator-power topic of a tail (published by its controller)."""
+    return f"{tail_namespace(tail)}/power"
+
+
+def enable_service(tail: str) -> str:
+    """Absolute enable service of a tail's controller."""
+    return f"{tail_namespace(tail)}/enable"
 
 
 def stamp_from_ns(t_ns: int) -> Time:

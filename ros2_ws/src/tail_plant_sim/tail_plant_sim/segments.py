@@ -4,10 +4,11 @@ The excitation generator expands its program into consecutive *segments*,
 each valid over ``[start_ns, end_ns)`` of rig time: a sine of given amplitude,
 frequency and starting phase, a block of sampled values held over their
 sample period (random input), or nothing; plus the events (plucks, hammer
-hits) that fall inside it. A segment is published ahead of the time it
-applies, so the plant evaluates the excitation exactly at its integration
-stage times -- like a signal generator that keeps producing a continuous
-sine -- and waits only when it reaches a time no segment covers yet.
+hits, controller changes) that fall inside it. A segment is published ahead
+of the time it applies, so the plant evaluates the excitation exactly at its
+integration stage times -- like a signal generator that keeps producing a
+continuous sine -- and waits only when it reaches a time no segment covers
+yet.
 
 On the wire a segment is a versioned JSON document in a ``std_msgs/String``
 (common_interfaces has no structured type for it, and the project uses no
@@ -35,14 +36,16 @@ __all__ = [
     "decode",
     "segment_forcing",
     "hammer_force",
+    "hammer_impulse",
     "shifted",
+    "check_controller_event",
 ]
 
 SCHEMA = "tail_excitation_segment/1"
 #: ``shaker``: base acceleration ab(t) in g (parametric); ``exciter``: direct force on each tail.
 OUTPUTS = ("shaker", "exciter")
 WAVEFORMS = ("zero", "sine", "samples")
-EVENT_KINDS = ("pluck", "hammer")
+EVENT_KINDS = ("pluck", "hammer", "controller")
 #: end_ns of a segment that lasts until the next one arrives (the program's end).
 OPEN_END = -1
 
@@ -56,6 +59,13 @@ class Event:
     ``hammer``: a half-sine force pulse of ``peak_force_ue_per_s2`` lasting
     ``duration_s`` starting at ``t_ns``; ``hit`` numbers the hits of a series,
     ``rebound`` marks a deliberate double hit.
+    ``controller``: the tail's controller switches its law's output on or off
+    (``enabled``; None = unchanged) and/or sets controller-node parameters
+    (``parameters``: (name, value) pairs, JSON scalars), at the first sample
+    whose stamp is >= ``t_ns``, before computing that sample's command. The
+    plant ignores it; the controller validates the names and values
+    (tail_controllers.settings). A program event for both tails becomes one
+    event per tail.
     """
 
     kind: str
@@ -67,6 +77,8 @@ class Event:
     duration_s: float = 0.0
     hit: int = 0
     rebound: bool = False
+    enabled: bool | None = None
+    parameters: tuple = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -159,6 +171,13 @@ def _strict(cls, data: Any, where: str):
     return data
 
 
+def _event(doc: dict) -> Event:
+    parameters = doc.get("parameters", ())
+    if not isinstance(parameters, list) or not all(isinstance(p, list) and len(p) == 2 for p in parameters):
+        raise ConfigError("excitation segment event parameters must be a list of [name, value] pairs")
+    return Event(**{**doc, "parameters": tuple((name, value) for name, value in parameters)})
+
+
 def decode(text: str) -> Segment:
     """Parse and check a segment; raises :class:`ConfigError` with a one-line reason."""
     try:
@@ -170,7 +189,7 @@ def decode(text: str) -> Segment:
     doc = dict(doc)
     del doc["schema"]
     _strict(Segment, doc, "excitation segment")
-    events = tuple(Event(**_strict(Event, e, "excitation segment event")) for e in doc.get("events", ()))
+    events = tuple(_event(_strict(Event, e, "excitation segment event")) for e in doc.get("events", ()))
     step = doc.get("step")
     seg = Segment(
         **{
@@ -212,6 +231,31 @@ def _check(seg: Segment) -> None:
             raise ConfigError(f"excitation event kind {e.kind!r}; accepted: {', '.join(EVENT_KINDS)}")
         if not seg.covers(e.t_ns):
             raise ConfigError(f"excitation event at {e.t_ns} ns lies outside segment {seg.index}")
+        if e.kind == "controller":
+            check_controller_event(e.tail, e.enabled, e.parameters, "excitation segment controller event")
+
+
+def check_controller_event(tail: str, enabled, parameters: tuple, where: str) -> None:
+    """Shape of a controller event: a tail, enabled None/true/false, (name, JSON scalar) pairs, not empty.
+
+    The names and values are the controller's to judge (it refuses unknown ones).
+    """
+    if tail not in ("right", "left"):
+        raise ConfigError(f"{where}: tail = {tail!r}; accepted: right, left")
+    if enabled is not None and not isinstance(enabled, bool):
+        raise ConfigError(f"{where}: enabled = {enabled!r} must be true or false (or omitted)")
+    names = [name for name, _ in parameters]
+    for name, value in parameters:
+        if not isinstance(name, str) or not name:
+            raise ConfigError(f"{where}: parameter name {name!r} must be a non-empty string")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"{where}: parameter {name} = {value!r} is not finite")
+        if not isinstance(value, (bool, int, float, str)):
+            raise ConfigError(f"{where}: parameter {name} = {value!r} must be a number, true/false or a string")
+    if len(set(names)) != len(names):
+        raise ConfigError(f"{where}: a parameter is set twice")
+    if enabled is None and not parameters:
+        raise ConfigError(f"{where}: give enabled and/or parameters")
 
 
 _ZERO = (0.0, 0.0, 0.0)
@@ -247,8 +291,20 @@ def segment_forcing(seg: Segment, exciter_force_ue_per_s2_per_g: float, t_step_n
     return lambda t: (0.0, f1 * cos(w * (t - t0) + p1), f2 * cos(w * (t - t0) + p2))
 
 
+def hammer_impulse(event: Event, a_s: float, b_s: float) -> float:
+    """Integral of the hammer pulse's force over [a_s, b_s], ue/s (exact)."""
+    t0 = event.t_ns * 1e-9
+    lo, hi = max(a_s, t0), min(b_s, t0 + event.duration_s)
+    if hi <= lo:
+        return 0.0
+    k = math.pi / event.duration_s
+    return event.peak_force_ue_per_s2 / k * (math.cos(k * (lo - t0)) - math.cos(k * (hi - t0)))
+
+
 def hammer_force(event: Event, t_s: float) -> float:
-    """Half-sine hammer pulse force (ue/s^2) at ``t_s``; zero outside the pulse."""
+    """Half-sine hammer pulse force (ue/s^2) at ``t_s``; zero outside the pulse (and for other event kinds)."""
+    if event.kind != "hammer":
+        return 0.0
     tau = t_s - event.t_ns * 1e-9
     if tau < 0.0 or tau > event.duration_s:
         return 0.0

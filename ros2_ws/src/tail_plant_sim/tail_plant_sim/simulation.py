@@ -5,12 +5,20 @@ plant node runs, with the same sample-and-hold protocol: at sample k the rig
 is measured, each tail's controller turns its measured strain into a voltage,
 and that voltage acts over [t_k, t_k+1). Excitation segments pass through the
 same JSON codec the topics use.
+
+A controller is either a plain callable ``(t_s, strain_ue) -> voltage_v`` or
+a :class:`SampleController` -- an object that also receives every excitation
+segment (program events, the excitation frequency) and answers by exact
+stamp, like ``tail_controllers.core.TailControllerCore``, the core the
+controller node runs. A segment reaches the controllers when the rig takes it,
+before the first sample it covers, which is what the node guarantees by
+waiting for the segment covering a sample before answering it.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, Iterable, Mapping
+from typing import Callable, Iterable, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -20,10 +28,21 @@ from .parameters import TAILS, PlantParameters
 from .rig import RigConfig, RigSimulator, Sample
 from .segments import Segment, decode, encode
 
-__all__ = ["TailController", "SimulationResult", "simulate", "run_lockstep"]
+__all__ = ["TailController", "SampleController", "SimulationResult", "simulate", "run_lockstep"]
 
 #: A per-tail controller: (sample time s, measured strain ue) -> actuator voltage V.
 TailController = Callable[[float, float], float]
+
+
+@runtime_checkable
+class SampleController(Protocol):
+    """A controller that sees the excitation segments and answers each sample by its exact stamp."""
+
+    def push_segment(self, segment: Segment) -> None:
+        """The next excitation segment, in order."""
+
+    def step(self, t_ns: int, strain_ue: float) -> float:
+        """Voltage (V) answering the sample stamped ``t_ns``."""
 
 
 @dataclasses.dataclass
@@ -54,17 +73,26 @@ class SimulationResult:
         return self.strain_ue[:, tail_index(tail)]
 
 
+def _answer(controller: TailController | SampleController | None) -> Callable[[int, float], float] | None:
+    """``(t_ns, strain_ue) -> voltage_v`` of a controller of either kind."""
+    if controller is None or isinstance(controller, SampleController):
+        return None if controller is None else controller.step
+    return lambda t_ns, strain_ue: controller(t_ns * 1e-9, strain_ue)
+
+
 def run_lockstep(
     rig: RigSimulator,
     segments: Iterable[Segment],
     n_samples: int,
-    controllers: Mapping[str, TailController] | None = None,
+    controllers: Mapping[str, TailController | SampleController] | None = None,
     on_sample: Callable[[Sample, tuple[float, float]], None] | None = None,
 ) -> EscapeFault | None:
     """Drive ``rig`` for ``n_samples`` samples; returns the escape fault that stopped it, if any."""
     controllers = dict(controllers or {})
     for name in controllers:
         tail_index(name)
+    listeners = [c for c in controllers.values() if isinstance(c, SampleController)]
+    answers = [_answer(controllers.get(name)) for name in TAILS]
     stream = iter(segments)
     voltage = [0.0, 0.0]
     for _ in range(n_samples):
@@ -73,12 +101,14 @@ def run_lockstep(
             if seg is None:
                 rig.hold_excitation()
                 break
-            rig.push_segment(decode(encode(seg)))
+            seg = decode(encode(seg))
+            rig.push_segment(seg)
+            for listener in listeners:
+                listener.push_segment(seg)
         sample = rig.measure()
-        t_s = sample.t_ns * 1e-9
-        for i, name in enumerate(TAILS):
-            if name in controllers:
-                voltage[i] = float(controllers[name](t_s, sample.strain_ue[i]))
+        for i, answer in enumerate(answers):
+            if answer is not None:
+                voltage[i] = float(answer(sample.t_ns, sample.strain_ue[i]))
         held = (voltage[0], voltage[1])
         if on_sample is not None:
             on_sample(sample, held)
@@ -94,7 +124,7 @@ def simulate(
     config: RigConfig,
     program: ExcitationProgram,
     duration_s: float,
-    controllers: Mapping[str, TailController] | None = None,
+    controllers: Mapping[str, TailController | SampleController] | None = None,
 ) -> SimulationResult:
     """Simulate ``duration_s`` of the rig (``duration_s x sample_rate_hz`` samples)."""
     n = int(round(duration_s * config.sample_rate_hz))

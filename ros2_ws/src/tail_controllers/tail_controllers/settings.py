@@ -1,0 +1,320 @@
+"""Configuration of one tail's controller: what is fixed at start, and what may change while it runs.
+
+Two frozen, validated dataclasses (built strictly by
+:func:`tail_plant_sim.config.from_mapping`, exposed as ROS parameters by the
+node with :mod:`tail_plant_sim.ros_params`):
+
+* :class:`ControllerSetup` -- fixed at start (read-only parameters): the
+  sample rate, the tail's natural frequency and actuator gain, the safety
+  limits, the PZT capacitance and the node's own timing. A running program
+  can never loosen a safety limit.
+* :class:`ControllerSettings` -- changeable while running (ROS parameters,
+  the ``enable`` service, and ``controller`` events of the excitation
+  program): the law, its gains, absorber damping and tuning, the velocity
+  estimator and the frequency tracker.
+
+Parameter names are the dotted field paths, e.g. ``law``,
+``cubic_velocity.gain_s_per_ue2``, ``ppf.damping_ratio``,
+``safety.voltage_limit_v``. Defaults that describe the tail (its
+frequencies, damping, actuator gain, the acquisition filter the strain
+passes through) come from the shipped plant and rig files
+(:func:`default_setup`, :func:`default_settings`), so a controller started
+with no parameters matches the simulated rig.
+
+Gains are in the model units of DESIGN.md (forces in ue/s^2); each law
+converts its force to volts through ``actuator_gain_ue_per_s2_v`` (see
+:mod:`tail_controllers.laws`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import TYPE_CHECKING, Any, Iterable, Mapping
+
+from tail_plant_sim.config import ConfigError, flatten, from_mapping, param, to_mapping, unflatten, validate
+from tail_plant_sim.parameters import PlantParameters
+
+if TYPE_CHECKING:  # (the node imports nothing heavy before rclpy is up: see controller_node)
+    from tail_plant_sim.rig import RigConfig
+
+__all__ = [
+    "LAW_NAMES",
+    "TUNINGS",
+    "VELOCITY_METHODS",
+    "SafetySettings",
+    "PowerSettings",
+    "ControllerSetup",
+    "VelocitySettings",
+    "LinearVelocitySettings",
+    "CubicVelocitySettings",
+    "AbsorberSettings",
+    "PPFSettings",
+    "SaturationSettings",
+    "TrackerSettings",
+    "ControllerSettings",
+    "default_setup",
+    "default_settings",
+    "with_parameters",
+    "setup_with_parameters",
+    "pzt_capacitance_f",
+]
+
+#: Laws by the name the ``law`` parameter takes (implemented in :mod:`tail_controllers.laws`).
+LAW_NAMES = ("zero", "linear_velocity", "cubic_velocity", "ppf", "saturation")
+#: Where an absorber's frequency comes from (see :mod:`tail_controllers.frequency_tracking`).
+TUNINGS = ("fixed", "excitation", "estimated")
+#: Velocity estimators (see :mod:`tail_controllers.velocity_estimation`).
+VELOCITY_METHODS = ("lowpass", "observer")
+
+#: Free relative permittivity eps33T / eps0 assumed for the control patches (PZT-5A class).
+PZT_RELATIVE_PERMITTIVITY = 1800.0
+VACUUM_PERMITTIVITY_F_PER_M = 8.8541878128e-12
+
+
+def pzt_capacitance_f(length_m: float = 0.07, width_m: float = 0.035, thickness_m: float = 0.00019,
+                      relative_permittivity: float = PZT_RELATIVE_PERMITTIVITY) -> float:
+    """Capacitance of a PZT patch, C = eps33T A / t (F).
+
+    The dissertation gives the patches' size (7 x 3.5 x 0.019 cm, chs. 3 and
+    5) but not their material; a PZT-5A-class free permittivity of 1800 eps0
+    gives 0.21 uF, the default ``power.capacitance_f``.
+    """
+    return relative_permittivity * VACUUM_PERMITTIVITY_F_PER_M * length_m * width_m / thickness_m
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SafetySettings:
+    """Actuator limits applied after every law (see :mod:`tail_controllers.safety`)."""
+
+    voltage_limit_v: float = param(200.0, description="PZT drive amplitude limit, +/-", unit="V", gt=0.0)
+    slew_limit_v_per_s: float = param(1.0e5, description="largest rate of change of the drive voltage",
+                                      unit="V/s", gt=0.0)
+    max_strain_ue: float = param(2000.0, description="a sample beyond +/- this (or NaN/inf) is invalid: zero command",
+                                 unit="ue", gt=0.0)
+    watchdog_timeout_s: float = param(1.0, description="wall time without strain after which the command is zero",
+                                      unit="s", gt=0.0)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class PowerSettings:
+    """Actuator power metering, P = V C dV/dt (see :mod:`tail_controllers.power`)."""
+
+    capacitance_f: float = param(pzt_capacitance_f(), description="PZT capacitance C (7 x 3.5 x 0.019 cm patch)",
+                                 unit="F", gt=0.0)
+    window_s: float = param(1.0, description="window of the mean and peak power", unit="s", gt=0.0)
+    publish_every_samples: int = param(20, description="publish the power every this many samples", ge=1)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ControllerSetup:
+    """Fixed at start (read-only parameters)."""
+
+    sample_rate_hz: float = param(2000.0, description="rig sample rate the discrete laws are designed for",
+                                  unit="Hz", gt=0.0)
+    natural_frequency_hz: float = param(description="w_i / 2 pi of this tail, the w_i of the PPF and saturation laws",
+                                        unit="Hz", gt=0.0)
+    actuator_gain_ue_per_s2_v: float = param(description="K_i: force per PZT volt, V = force / K_i",
+                                             unit="ue/(s^2 V)", gt=0.0)
+    safety: SafetySettings = param(default_factory=SafetySettings, description="actuator safety limits")
+    power: PowerSettings = param(default_factory=PowerSettings, description="power metering")
+    segment_wait_s: float = param(0.5, description="wall time a sample waits for the excitation segment covering it",
+                                  unit="s", gt=0.0)
+    diagnostics_period_s: float = param(1.0, description="wall period of /diagnostics", unit="s", gt=0.0)
+
+    def __post_init__(self) -> None:
+        validate(self)
+        period_ns = 1e9 / self.sample_rate_hz
+        if period_ns != round(period_ns):
+            raise ConfigError(f"sample_rate_hz = {self.sample_rate_hz:g} must divide 1e9 (the rig's exact stamps)")
+
+    @property
+    def sample_period_s(self) -> float:
+        """Nominal sample period, s."""
+        return 1.0 / self.sample_rate_hz
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class VelocitySettings:
+    """How the strain rate is estimated from the measured strain (it is not measured)."""
+
+    method: str = param("observer", description="lowpass (the dissertation's) or observer", choices=VELOCITY_METHODS)
+    design_frequency_hz: float = param(description="frequency at which gain and phase are exact", unit="Hz", gt=0.0)
+    lowpass_corner_hz: float = param(1.0, description="lowpass: corner of the low-pass used as an integrator",
+                                     unit="Hz", gt=0.0)
+    dc_block_hz: float = param(0.5, description="lowpass: corner of the DC-blocking high-pass before it",
+                               unit="Hz", gt=0.0)
+    observer_frequency_hz: float = param(description="observer: model frequency sqrt(w_i^2 + k) / 2 pi",
+                                         unit="Hz", gt=0.0)
+    observer_bandwidth_hz: float = param(30.0, description="observer: natural frequency of the estimation error",
+                                         unit="Hz", gt=0.0)
+    sensor_filter_cutoff_hz: float = param(description="acquisition low-pass the strain passed through (compensated)",
+                                           unit="Hz", gt=0.0)
+    sensor_filter_order: int = param(description="its Butterworth order; 0 = none", ge=0, le=8)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class LinearVelocitySettings:
+    """Linear velocity feedback, force -G u' (ch. 5)."""
+
+    gain_per_s: float = param(5.0, description="G in the force -G u'; adds G/2 to the tail's damping rate mu",
+                              unit="1/s", ge=0.0)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class CubicVelocitySettings:
+    """Cubic velocity feedback, force -G u'^3 (chs. 3, 5)."""
+
+    gain_s_per_ue2: float = param(1.0e-4, description="G in the force -G u'^3 (1e-4: the calibrated 3 g suppression)",
+                                  unit="s/ue^2", ge=0.0)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class AbsorberSettings:
+    """What the two second-order absorbers share: the filter's damping and tuning."""
+
+    damping_ratio: float = param(description="zeta of the filter term 2 zeta w_f u_f'", ge=0.0, lt=1.0)
+    tuning: str = param("excitation", description="fixed, excitation (generator) or estimated (from the strain)",
+                        choices=TUNINGS)
+    frequency_hz: float = param(
+        description="filter frequency w_f / 2 pi with fixed tuning (and before a tracker locks)", unit="Hz", gt=0.0)
+    detuning_rad_s: float = param(0.0, description="added to the tuned w_f", unit="rad/s")
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class PPFSettings(AbsorberSettings):
+    """Positive position feedback (ch. 6): filter tuned to the response frequency."""
+
+    gain: float = param(description="G in the force G w_i^2 u_f; the loop diverges above about 1", unit="-", ge=0.0)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SaturationSettings(AbsorberSettings):
+    """Saturation (quadratic) absorber (ch. 7): filter tuned to half the response frequency."""
+
+    gain: float = param(description="G in the force 4 G w_i u_f^2", unit="1/(s ue)", ge=0.0)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class TrackerSettings:
+    """Online estimate of the response frequency from the strain (zero crossings)."""
+
+    band_low_hz: float = param(
+        2.0, description="DC-blocking corner before crossing detection; lowest frequency accepted", unit="Hz", gt=0.0)
+    band_high_hz: float = param(30.0, description="low-pass corner before crossing detection; highest accepted",
+                                unit="Hz", gt=0.0)
+    hysteresis_ue: float = param(0.5, description="a crossing counts after the signal has gone below -this",
+                                 unit="ue", gt=0.0)
+    periods: int = param(8, description="periods averaged", ge=1, le=1000)
+
+    def __post_init__(self) -> None:
+        validate(self)
+        if not self.band_low_hz < self.band_high_hz:
+            raise ConfigError(f"tracker.band_low_hz = {self.band_low_hz:g} must be below band_high_hz = "
+                              f"{self.band_high_hz:g}")
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ControllerSettings:
+    """Changeable while running (parameters, the enable service, program events)."""
+
+    law: str = param("zero", description="control law (zero: open loop, answers 0 V)", choices=LAW_NAMES)
+    enabled: bool = param(True, description="law output on (off: the law keeps running, 0 V is commanded)")
+    transfer_time_s: float = param(0.1, description="bumpless transfer: ramp time of enable/disable and law changes",
+                                   unit="s", ge=0.0)
+    velocity: VelocitySettings = param(description="velocity estimation")
+    linear_velocity: LinearVelocitySettings = param(default_factory=LinearVelocitySettings,
+                                                    description="linear velocity feedback")
+    cubic_velocity: CubicVelocitySettings = param(default_factory=CubicVelocitySettings,
+                                                  description="cubic velocity feedback")
+    ppf: PPFSettings = param(description="positive position feedback")
+    saturation: SaturationSettings = param(description="saturation (quadratic) absorber")
+    tracker: TrackerSettings = param(default_factory=TrackerSettings, description="response-frequency tracker")
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+def default_setup(tail: str, plant: PlantParameters, rig: RigConfig) -> ControllerSetup:
+    """Setup of ``tail``'s controller matching the plant parameters ``plant`` and the rig's sample rate."""
+    p = plant.tail(tail)
+    return ControllerSetup(sample_rate_hz=rig.sample_rate_hz, natural_frequency_hz=p.natural_frequency_hz,
+                           actuator_gain_ue_per_s2_v=p.actuator_gain_ue_per_s2_v)
+
+
+def default_settings(tail: str, plant: PlantParameters, rig: RigConfig) -> ControllerSettings:
+    """Settings of ``tail``'s controller matching the plant and the rig's acquisition filter.
+
+    The observer models the tail with the other one held still,
+    sqrt(w_i^2 + k); the velocity estimates are exact at that frequency and
+    compensate the acquisition filter of ``rig``. Absorbers default to the
+    tail's frequency (PPF) and half of it (saturation), tracking the
+    excitation generator. Default gains are the calibrated values of the
+    README's Controllers section.
+    """
+    clamped_hz = plant.clamped_frequency_hz(tail)
+    p = plant.tail(tail)
+    velocity = VelocitySettings(design_frequency_hz=clamped_hz, observer_frequency_hz=clamped_hz,
+                                sensor_filter_cutoff_hz=rig.acquisition_filter.cutoff_hz,
+                                sensor_filter_order=rig.acquisition_filter.order)
+    return ControllerSettings(
+        velocity=velocity,
+        ppf=PPFSettings(gain=0.1, damping_ratio=0.1, frequency_hz=p.natural_frequency_hz),
+        saturation=SaturationSettings(gain=0.1, damping_ratio=0.2, frequency_hz=0.5 * p.natural_frequency_hz),
+    )
+
+
+def _normalise(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
+def setup_with_parameters(setup: ControllerSetup, changes: Mapping[str, Any]) -> ControllerSetup:
+    """``setup`` with flat-named fields changed (before start), validated strictly."""
+    flat = flatten(to_mapping(setup))
+    for name, value in changes.items():
+        if name not in flat:
+            raise ConfigError(f"unknown controller setup parameter {name!r}; accepted: {', '.join(sorted(flat))}")
+        flat[name] = _normalise(value)
+    return from_mapping(ControllerSetup, unflatten(flat))
+
+
+def with_parameters(settings: ControllerSettings, changes: Mapping[str, Any] | Iterable[tuple[str, Any]],
+                    setup: ControllerSetup | None = None) -> ControllerSettings:
+    """``settings`` with flat-named parameters changed, validated strictly.
+
+    Raises :class:`ConfigError` (one line) for an unknown name, a read-only
+    (setup) name, or a value of the wrong type or out of range.
+    """
+    pairs = list(changes.items()) if isinstance(changes, Mapping) else list(changes)
+    flat = flatten(to_mapping(settings))
+    fixed = set(flatten(to_mapping(setup))) if setup is not None else set()
+    for name, value in pairs:
+        if not isinstance(name, str):
+            raise ConfigError(f"controller parameter name {name!r} must be a string")
+        if name in fixed:
+            raise ConfigError(f"controller parameter {name} is fixed at start (read-only); it cannot change while "
+                              "running")
+        if name not in flat:
+            raise ConfigError(f"unknown controller parameter {name!r}; accepted: {', '.join(sorted(flat))}")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"controller parameter {name} = {value!r} is not finite")
+        flat[name] = _normalise(value)
+    return from_mapping(ControllerSettings, unflatten(flat))

@@ -1,0 +1,241 @@
+"""Run the rig's node graph while a recorder writes everything into a bag: what the runner and main job share.
+
+:func:`record_run` brings the graph up (all in one process, or each node in
+its own process, like :class:`~tail_identification.graph.InProcessGraph` /
+:class:`~tail_identification.graph.ProcessGraph`) with a
+:class:`~tail_identification.bag_recorder.BagRecorderNode` recording the rig
+topics into ``bag_path``, runs it for ``duration_s`` of rig time (or until
+``stop(collector)``), stops the recording cleanly and returns; the caller
+then builds its report from the bag with :func:`~tail_identification.bag_reader.read_bag`.
+
+* In-process the recorder shares the executor: it gets every node's
+  parameters directly before the first sample, so the bag's metadata is
+  complete and deterministic.
+* With ``processes`` the recorder is the installed ``bag_recorder``
+  executable, started -- and waited for, until its subscriptions are on the
+  graph -- before any rig node exists, and stopped with SIGINT (its clean
+  stop); it reads the nodes' parameters through their parameter services.
+  The order matters: discovery is two one-way handshakes, and a plant that
+  already sees a late recorder's subscription may publish before the
+  recorder has matched the plant's publisher, and those first samples would
+  be lost to it.
+* The plant waits at start until every strain topic has all its
+  subscribers (controller, recorder, collector) -- ``min_strain_subscribers``
+  -- so the bag starts at sample 0.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import pathlib
+import signal
+import subprocess
+import time
+from typing import Any, Callable, Mapping
+
+from tail_plant_sim.parameters import TAILS
+from tail_plant_sim.ros_io import PROGRESS_TOPIC, ns_from_stamp
+
+from .bag_recorder import BagRecorderNode, node_parameters, spin_until_quiet
+from .bag_writer import BagError, WriterStats
+from .collector import SampleCollector
+from .graph import InProcessGraph, ProcessGraph, executable_path, ros_args
+
+__all__ = ["RecordedRun", "record_run", "start_recorder_process", "wait_for_recorder"]
+
+#: A recorder that has not seen a message for this long (wall s) after the plant finished has everything.
+QUIET_S = 0.3
+
+
+@dataclasses.dataclass(frozen=True)
+class RecordedRun:
+    """Outcome of :func:`record_run`; the data are in the bag."""
+
+    bag_path: pathlib.Path
+    rig_time_s: float
+    wall_s: float
+    fault: str | None
+    stats: WriterStats | None
+    stopped_early: bool
+
+
+def _subscribers_per_strain_topic(controllers: Mapping[str, Any], collect: bool) -> int:
+    """Subscribers every strain topic must have before the plant starts: recorder, collector, controller."""
+    return 1 + int(collect) + int(all(controllers.get(t) is not None for t in TAILS))
+
+
+def record_run(bag_path: str | os.PathLike, plant: Mapping[str, Any], generator: Mapping[str, Any] | None,
+               controllers: Mapping[str, Mapping[str, Any] | None], *, duration_s: float, processes: bool = False,
+               domain_id: int | None = None, collect: bool = False,
+               stop: Callable[[SampleCollector | None], bool] | None = None,
+               progress: Callable[[float], None] | None = None, progress_period_s: float = 0.5,
+               recorder: Mapping[str, Any] | None = None, experiment: Mapping[str, Any] | None = None,
+               program: Mapping[str, Any] | None = None, experiment_file: str | None = None,
+               log_dir: str | os.PathLike | None = None, timeout_s: float | None = None) -> RecordedRun:
+    """Run the graph for ``duration_s`` of rig time, recording it into ``bag_path`` (module docstring).
+
+    Parameters
+    ----------
+    bag_path : bag to create (must not exist)
+    plant, generator, controllers : node parameters, as for InProcessGraph / ProcessGraph
+    duration_s : rig time to run (the plant's ``duration_s``)
+    processes : each node in its own process (installed executables)
+    collect : also run a live SampleCollector, handed to ``stop``
+    stop : ``stop(collector)`` -> True ends the run early (checked while spinning)
+    progress : called with the rig time (s) every ``progress_period_s`` of wall time
+    recorder : extra recorder parameters (e.g. ``segment_duration_s``)
+    experiment, program : stored in the metadata (in-process); across processes pass ``experiment_file``
+    log_dir : folder for the processes' logs
+    timeout_s : wall-clock limit of the run (None = none)
+    """
+    bag_path = pathlib.Path(bag_path)
+    if bag_path.exists():
+        raise BagError(f"bag {bag_path} exists already; choose a new path (nothing was overwritten)")
+    plant = {**plant, "duration_s": float(duration_s),
+             "min_strain_subscribers": _subscribers_per_strain_topic(controllers, collect)}
+    recorder_params = {"output": str(bag_path), **(recorder or {})}
+    if experiment_file:
+        recorder_params["experiment_file"] = str(experiment_file)
+    runner = _run_processes if processes else _run_in_process
+    return runner(bag_path, plant, generator, controllers, recorder_params, domain_id=domain_id, collect=collect,
+                  stop=stop, progress=progress, progress_period_s=progress_period_s, experiment=experiment,
+                  program=program, log_dir=log_dir, timeout_s=timeout_s)
+
+
+class _Ticker:
+    """Calls ``progress(rig_time_s)`` at most every ``period_s`` of wall time."""
+
+    def __init__(self, progress, period_s: float):
+        self.progress = progress
+        self.period_s = period_s
+        self.next = 0.0
+
+    def __call__(self, rig_time_s: float, force: bool = False) -> None:
+        now = time.monotonic()
+        if self.progress is not None and (force or now >= self.next):
+            self.next = now + self.period_s
+            self.progress(rig_time_s)
+
+
+def _run_in_process(bag_path, plant, generator, controllers, recorder_params, *, domain_id, collect, stop,
+                    progress, progress_period_s, experiment, program, log_dir, timeout_s) -> RecordedRun:
+    from rclpy.parameter import Parameter
+
+    overrides = [Parameter(k, value=v) for k, v in recorder_params.items()]
+    extra = [lambda c: BagRecorderNode(context=c, parameter_overrides=overrides)]
+    if collect:
+        extra.append(lambda c: SampleCollector(context=c))
+    wall0 = time.monotonic()
+    deadline = None if timeout_s is None else wall0 + timeout_s
+    tick = _Ticker(progress, progress_period_s)
+    with InProcessGraph(plant, generator, controllers, extra=tuple(extra), domain_id=domain_id) as graph:
+        rec = graph.extra[0]
+        collector = graph.extra[1] if collect else None
+        for node in graph.nodes:
+            if node is not rec:
+                rec.add_node_parameters(node.get_fully_qualified_name(), node_parameters(node), "direct")
+        if experiment is not None or program is not None:
+            rec.set_experiment(experiment, program)
+        stopped = False
+        while not graph.plant.done:
+            graph.executor.spin_once(timeout_sec=0.05)
+            tick(graph.plant.rig.t_s)
+            if stop is not None and stop(collector):
+                stopped = True
+                break
+            if deadline is not None and time.monotonic() > deadline:
+                raise TimeoutError(f"the run did not finish within {timeout_s:g} s of wall time")
+        tick(graph.plant.rig.t_s, force=True)
+        spin_until_quiet(graph.executor, rec, QUIET_S, 10.0)
+        stats = rec.close()
+        fault = str(graph.plant.fault) if graph.plant.fault else None
+        rig_time_s = graph.plant.rig.t_s
+    return RecordedRun(bag_path, rig_time_s, time.monotonic() - wall0, fault, stats, stopped)
+
+
+def _run_processes(bag_path, plant, generator, controllers, recorder_params, *, domain_id, collect, stop,
+                   progress, progress_period_s, experiment, program, log_dir, timeout_s) -> RecordedRun:
+    import rclpy
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock as ClockMsg
+    from tail_plant_sim.ros_io import make_executor
+
+    env = dict(os.environ)
+    if domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(domain_id)
+    log_dir = pathlib.Path(log_dir) if log_dir else None
+    if log_dir:
+        log_dir.mkdir(parents=True, exist_ok=True)
+    plant = {**plant, "shutdown_when_done": True}
+    wall0 = time.monotonic()
+    deadline = None if timeout_s is None else wall0 + timeout_s
+    tick = _Ticker(progress, progress_period_s)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    monitor = SampleCollector(context=context) if collect else Node("experiment_monitor", context=context)
+    rig_time = [0.0]
+    monitor.create_subscription(ClockMsg, "/clock", lambda m: rig_time.__setitem__(0, ns_from_stamp(m.clock) * 1e-9),
+                                10)
+    executor = make_executor(context)
+    executor.add_node(monitor)
+    log = open(log_dir / "bag_recorder.log", "wb") if log_dir else subprocess.DEVNULL
+    recorder = start_recorder_process(recorder_params, env, log)
+    stopped = False
+    fault = None
+    try:
+        wait_for_recorder(monitor, executor, recorder, 30.0)
+        with ProcessGraph(plant, generator, controllers, env=env, log_dir=str(log_dir) if log_dir else None) as graph:
+            plant_proc = graph.processes["plant_simulator"]
+            while plant_proc.poll() is None:
+                executor.spin_once(timeout_sec=0.05)
+                tick(rig_time[0])
+                if stop is not None and stop(monitor if collect else None):
+                    stopped = True
+                    break
+                if deadline is not None and time.monotonic() > deadline:
+                    raise TimeoutError(f"the run did not finish within {timeout_s:g} s of wall time")
+            code = plant_proc.poll()
+            if code == 3:
+                fault = "the plant faulted (exit code 3: a tail escaped its potential well; see its log)"
+            tick(rig_time[0], force=True)
+            # Let the recorder take the last messages before the graph goes away.
+            time.sleep(QUIET_S)
+        recorder.send_signal(signal.SIGINT)
+        code = recorder.wait(timeout=30.0)
+        if code != 0:
+            raise BagError(f"bag_recorder exited with code {code} while closing {bag_path}"
+                           + (f"; see {log_dir / 'bag_recorder.log'}" if log_dir else ""))
+    finally:
+        if recorder.poll() is None:
+            recorder.kill()
+            recorder.wait()
+        if log is not subprocess.DEVNULL:
+            log.close()
+        executor.shutdown()
+        monitor.destroy_node()
+        rclpy.shutdown(context=context)
+    return RecordedRun(bag_path, rig_time[0], time.monotonic() - wall0, fault, None, stopped)
+
+
+def start_recorder_process(params: Mapping[str, Any], env: Mapping[str, str], output=subprocess.DEVNULL,
+                           name: str | None = None) -> subprocess.Popen:
+    """Start the installed ``bag_recorder`` with these parameters (and node name), in its own session."""
+    args = ros_args(params)
+    if name:
+        args[1:1] = ["-r", f"__node:={name}"]
+    return subprocess.Popen([executable_path("tail_identification", "bag_recorder"), *args], env=dict(env),
+                            stdout=output, stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def wait_for_recorder(node, executor, process: subprocess.Popen, timeout_s: float) -> None:
+    """Spin ``node``'s executor until a recorder's subscriptions are on the graph (it subscribes the rig
+    topics in order, ``/excitation/progress`` and ``/diagnostics`` among the last, which nothing else on
+    the rig subscribes); BagError if the process exits first."""
+    deadline = time.monotonic() + timeout_s
+    while node.count_subscribers(PROGRESS_TOPIC) < 1 or node.count_subscribers("/diagnostics") < 1:
+        if process.poll() is not None:
+            raise BagError(f"bag_recorder exited with code {process.returncode} at start (bad parameters or bag path?)")
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"bag_recorder did not subscribe within {timeout_s:g} s")
+        executor.spin_once(timeout_sec=0.05)
