@@ -101,6 +101,7 @@ def _play(ros_domain, bag, count, **params):
         ctx.spin_until(lambda: (player.done or player.settings.loop) and len(listener.got) >= count)
         end = time.monotonic() + 0.2
         ctx.spin_until(lambda: time.monotonic() > end)
+        listener.pass_started = player._wall0  # the player's schedule origin (monotonic, this process)
         return listener
     finally:
         ctx.close()
@@ -110,7 +111,9 @@ def test_playback_keeps_the_bag_timing_at_a_rate_factor_and_generates_a_clock(ro
     messages = _synthetic_bag(tmp_path / "bag")
     paced = _play(ros_domain, tmp_path / "bag", len(messages), rate=4.0, clock_period_s=0.05)
     assert [(topic, d) for _, topic, d in paced.got] == [(topic, d) for topic, _, d in messages]
-    wall0 = paced.got[0][0]
+    # Against the player's own schedule origin, not the first arrival: a first message delivered late
+    # (a loaded machine) would make every later one look early.
+    wall0 = paced.pass_started
     for (wall, _, _), (_, t_ns, _) in zip(paced.got, messages):
         assert wall - wall0 >= (t_ns - START_NS) * 1e-9 / 4.0 - 0.002  # never early
     assert paced.got[-1][0] - wall0 >= 0.95 * 1.99 / 4.0

@@ -77,7 +77,8 @@ def test_lockstep_graph_with_real_laws_and_program_events_is_bit_identical_to_si
     assert cores["left"].law.name == "ppf" and cores["left"].law.filter_frequency_hz == pytest.approx(9.0)
 
 
-def test_process_graph_with_cubic_and_ppf_controllers_is_bit_identical_to_simulate(program_file, ros_domain, ros_env):
+def test_process_graph_with_cubic_and_ppf_controllers_is_bit_identical_to_simulate(program_file, ros_domain, ros_env,
+                                                                                    tmp_path):
     duration = 0.5
     laws = {"right": {"law": "cubic_velocity"}, "left": {"law": "ppf"}}
     program = load_program(program_file)
@@ -85,11 +86,18 @@ def test_process_graph_with_cubic_and_ppf_controllers_is_bit_identical_to_simula
     ref = simulate(PLANT, RIG, program, duration, cores)
     plant = {"duration_s": duration, "shutdown_when_done": True, "min_strain_subscribers": 2}
     with local_collector(ros_domain) as (collector, executor):
-        with ProcessGraph(plant, {"program_file": str(program_file)}, laws, env=ros_env) as g:
+        with ProcessGraph(plant, {"program_file": str(program_file)}, laws, env=ros_env, log_dir=tmp_path) as g:
             assert g.spin_until_plant_exits(executor, timeout_s=90) == 0
             codes = g.close()
         assert all(code == 0 for code in codes.values()), codes
         record = collector.record()
+    # Lockstep is exact only if no wall-clock fallback fired (a startup, command or segment timeout):
+    # say which one did rather than only that the numbers differ. (The controllers' watchdog warning
+    # once the plant has exited is expected and not a fallback during the run.)
+    fallbacks = ("starting without", "did not answer", "no excitation", "ERROR")
+    warnings = [line for log in sorted(tmp_path.glob("*.log")) for line in log.read_text().splitlines()
+                if any(f in line for f in fallbacks)]
+    assert not warnings, warnings
     # The collector (a Python subscriber on a loaded 2-core machine) may miss samples, and
     # the first commands if its command subscriptions match late (the plant waits only for the strain
     # subscribers); the controllers and the plant never do (the plant waits for every answer).

@@ -65,10 +65,10 @@ def test_every_preset_validates_and_its_controllers_take_their_parameters():
             params = e.controllers[tail]
             assert params is not None, name
             with_parameters(default_settings(tail, plant, rig), params)  # the controller's own check
+    # Chapter 3.6's closed loop: cubic feedback acting on both tails from the start of the sweep.
     closed = ex.load_experiment("ch3_frequency_sweep_3p1g_closed_loop")
-    [switch] = [ev for ev in closed.program.events if ev.kind == "controller"]
-    assert (switch.at_s, switch.tail, switch.enabled) == (20.0, "both", True)
-    assert all(closed.controllers[t]["law"] == "cubic_velocity" and closed.controllers[t]["enabled"] is False
+    assert not [ev for ev in closed.program.events if ev.kind == "controller"]
+    assert all(closed.controllers[t]["law"] == "cubic_velocity" and closed.controllers[t]["enabled"] is True
                for t in TAILS)
 
 

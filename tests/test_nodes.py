@@ -163,7 +163,9 @@ def test_killed_and_missing_controllers_time_out_are_counted_and_hold_the_last_c
             responder.wait()
             t0 = time.monotonic()
             assert g.spin_until(lambda: g.plant.done, timeout_s=30)
-            assert time.monotonic() - t0 < 5.0  # one 0.3 s timeout, then free running: no hang
+            # One 0.3 s timeout, then free running. Waiting a timeout at every remaining sample would take
+            # 1700 x 0.3 s = 510 s; 20 s leaves room for a loaded machine, not for that.
+            assert time.monotonic() - t0 < 20.0
             assert g.plant.counters["command_timeouts_right"] == 1
             assert g.plant.counters["resends"] >= 1
             assert g.plant._voltage == [2.0, 0.0]  # the killed controller's last command is held

@@ -102,10 +102,11 @@ def test_coexisting_responses_near_17hz_3_2g_include_the_trivial_one():
     u1 = np.array([0.5, 200.0, 60.0, -60.0])
     u2 = np.array([0.0, 100.0, 100.0, 400.0])
     zero = np.zeros_like(u1)
-    tr = integrate(c, (u1, zero, u2, zero), 0.0, 60.0, 0.0005, lambda t: (3.2 * np.cos(w * t), 0.0, 0.0),
-                   record_every=10, escape_limits_ue=escape_limits_ue(PARAMS, 1.25))
+    # A 2 ms step (500 Hz, above the model's minimum integration rate) is ample to tell attractors apart.
+    tr = integrate(c, (u1, zero, u2, zero), 0.0, 40.0, 0.002, lambda t: (3.2 * np.cos(w * t), 0.0, 0.0),
+                   record_every=2, escape_limits_ue=escape_limits_ue(PARAMS, 1.25))
     assert not tr.escaped.any()
-    last = tr.t_s > 58.0
+    last = tr.t_s > 38.0
     amp = np.abs(tr.state[last][:, [0, 2]]).max(axis=0)  # (2, n): right and left per trajectory
     in_phase = np.sum(tr.state[last][:, 0] * tr.state[last][:, 2], axis=0) > 0
     trivial = amp.max(axis=0) < 5.0

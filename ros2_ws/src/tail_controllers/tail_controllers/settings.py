@@ -124,7 +124,10 @@ class ControllerSetup:
                                              unit="ue/(s^2 V)", gt=0.0)
     safety: SafetySettings = param(default_factory=SafetySettings, description="actuator safety limits")
     power: PowerSettings = param(default_factory=PowerSettings, description="power metering")
-    segment_wait_s: float = param(0.5, description="wall time a sample waits for the excitation segment covering it",
+    # 2 s: DDS discovery of the latched segments topic can take over 0.5 s on a loaded 2-core machine (a
+    # CI run answered without the segment and lost the program's events); a rig without a generator pays
+    # this once, at its first sample.
+    segment_wait_s: float = param(2.0, description="wall time a sample waits for the excitation segment covering it",
                                   unit="s", gt=0.0)
     diagnostics_period_s: float = param(1.0, description="wall period of /diagnostics", unit="s", gt=0.0)
 
