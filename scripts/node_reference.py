@@ -143,6 +143,31 @@ def _bag_nodes() -> list[str]:
         "| pub | `/clock` | `rosgraph_msgs/Clock` | the bag's own `/clock`, or generated from bag time (`clock`) |",
         "",
         _table("Parameters:", _rows(PlayerSettings)),
+    ] + _identification_node()
+
+
+def _identification_node() -> list[str]:
+    """The identification node (tail_identification)."""
+    from tail_identification.identification_node import IdentificationNodeSettings
+    from tail_plant_sim.rig import RigConfig, load_rig_config
+
+    return [
+        "#### identification_node (`tail_identification`), node `identification`",
+        "",
+        "| direction | topic | type | content |",
+        "|---|---|---|---|",
+        "| sub | `/right_tail/strain`, `/left_tail/strain`, `/base/accel` | as published | the live runs' samples |",
+        "| sub | `/excitation/segments`, `/excitation/progress` | `std_msgs/String` | the program's steps; `done` ends "
+        "a live run |",
+        "| pub | `/identification/result` | `std_msgs/String` | JSON: identified parameters with 95 % intervals "
+        "and sources, or the refusal (transient local) |",
+        "| service | `/identification/identify` | `std_srvs/Trigger` | identify now (live runs or `bags`), write "
+        "`output_file` |",
+        "",
+        _table("Parameters:", _rows(IdentificationNodeSettings) + [
+            "| `rig_file` | `''` | - | path | rig file of the live runs (`rig.*` defaults); empty = the shipped one |"]),
+        _table("Live rig configuration (`rig.*`, changeable: set it to the plant's, e.g. `rig.clamped_tail`):",
+               _rows(RigConfig, "rig.", load_rig_config())),
     ]
 
 

@@ -12,7 +12,7 @@ def test_main_job_runs_open_then_closed_loop_and_reports_reduction_voltage_and_p
     # Shortened: 3 s of rig time per run (the open-loop response has grown past 100 ue by then).
     with capsys.disabled(), pytest.raises(SystemExit) as code:  # (rclpy's executor needs the real stderr)
         main(["--output-dir", str(out), "--domain-id", str(ros_domain), "--min-duration-s", "3",
-              "--max-duration-s", "3"])
+              "--max-duration-s", "3", "--skip-identification"])
     assert code.value.code == 0
     summary = json.loads((out / "summary.json").read_text())
     closed = summary["closed_loop"]

@@ -8,11 +8,12 @@ code under test never sees them.
 
 from __future__ import annotations
 
-import math
+import functools
 
 import numpy as np
-from tail_identification.force_response_fit import FirstOrderCoefficients
-from tail_plant_sim.excitation import AmplitudeSweepStep, ExcitationProgram, HammerEvent, PluckEvent, QuietStep
+from tail_identification.identification import IdentificationRun
+from tail_identification.identification_plan import clamped_sweep_design, identification_plan
+from tail_plant_sim.excitation import ExcitationProgram, HammerEvent, PluckEvent, QuietStep
 from tail_plant_sim.parameters import TAILS, PlantParameters, load_plant_parameters
 from tail_plant_sim.rig import RigConfig
 from tail_plant_sim.simulation import SimulationResult, simulate
@@ -82,28 +83,12 @@ def true_theta(params: PlantParameters, tail: str) -> np.ndarray:
 
 def sweep_design(params: PlantParameters, tail: str, *, points: int = 10, settle_s: float = 6.0,
                  measure_s: float = 2.0) -> tuple[ExcitationProgram, float]:
-    """A downward amplitude sweep on the nontrivial branch (as in the dissertation: 2.8 % below 2 W).
+    """The clamped tail's downward amplitude sweep of the identification plan, and its initial strain.
 
-    From the first-order curve: the top amplitude is 1.5 x the trivial branch's
-    threshold (so the start cannot settle on the trivial branch) and the
-    bottom 1.3 x the fold; the tail starts at the top's response amplitude.
-    Returns the program and the initial strain.
+    :func:`tail_identification.identification_plan.clamped_sweep_design` (as in the dissertation: 2.8 %
+    below 2 W, from 1.5 x the trivial threshold down to 1.3 x the fold, started on the nontrivial branch).
     """
-    w_hz = params.clamped_frequency_hz(tail)
-    frequency_hz = round(2.0 * w_hz * 0.972, 2)
-    W, omega = 2.0 * math.pi * w_hz, 2.0 * math.pi * frequency_hz
-    first = FirstOrderCoefficients.from_parameters(true_theta(params, tail), W, omega)
-    a = np.linspace(1.0, params.well_edge_ue(tail), 20000)
-    force = first.force_g(a)
-    fold = float(force.min())
-    top = 1.5 * float(np.hypot(first.gamma, first.lam))
-    bottom = 1.3 * fold
-    upper = a > a[np.argmin(force)]
-    start_ue = float(np.interp(top, force[upper], a[upper]))
-    assert start_ue < 0.6 * params.well_edge_ue(tail), "sweep design would reach the well edge"
-    step = AmplitudeSweepStep(frequency_hz=frequency_hz, start_g=round(bottom, 3), stop_g=round(top, 3),
-                              step_g=round((top - bottom) / (points - 1), 4), settle_s=settle_s, measure_s=measure_s,
-                              direction="down")
+    step, start_ue = clamped_sweep_design(params, tail, points=points, settle_s=settle_s, measure_s=measure_s)
     return ExcitationProgram(output="shaker", steps=(step,)), start_ue
 
 
@@ -113,3 +98,24 @@ def run_sweep(params: PlantParameters, tail: str, seed: int = 0,
     program, start_ue = sweep_design(params, tail, **design)
     initial = tuple(start_ue if name == tail else 0.0 for name in TAILS)
     return program, run(params, program, clamped=other(tail), seed=seed, initial_strain_ue=initial)
+
+
+def experiment_rig(experiment) -> RigConfig:
+    """The RigConfig of an identification_plan PlanExperiment (its ``rig.*`` plant parameters)."""
+    return RigConfig(**{k.split(".", 1)[1]: tuple(v) if isinstance(v, list) else v for k, v in experiment.rig.items()})
+
+
+@functools.lru_cache(maxsize=None)
+def plan_run(case: str, name: str) -> IdentificationRun:
+    """The identification plan's experiment ``name`` for ``CASES[case]``, simulated (noise on) once per session."""
+    params = CASES[case]
+    experiment = next(e for e in identification_plan(params) if e.name == name)
+    rig = experiment_rig(experiment)
+    result = simulate(params, rig, experiment.program, experiment.duration_s)
+    assert result.fault is None, (case, name, result.fault)
+    return IdentificationRun.from_simulation(name, result, experiment.program, rig, params)
+
+
+def plan_runs(case: str) -> tuple[IdentificationRun, ...]:
+    """All three experiments of the plan (:func:`plan_run`)."""
+    return tuple(plan_run(case, name) for name in ("clamped_right", "clamped_left", "coupled"))

@@ -11,7 +11,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", glob.glob("config/*.yaml")),
+        ("share/" + package_name + "/config", glob.glob("config/*.yaml") + glob.glob("config/*.json")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -22,6 +22,7 @@ setup(
     entry_points={
         "console_scripts": [
             "tail_controller = tail_controllers.controller_node:main",
+            "train_neurocontroller = tail_controllers.train_neurocontroller:main",
         ],
     },
 )

@@ -31,6 +31,8 @@ setup(
             "response_curves = tail_identification.response_curves:main_curves",
             "attractor_census = tail_identification.response_curves:main_census",
             "response_overlay = tail_identification.response_curves:main_overlay",
+            "identify_parameters = tail_identification.identify_cli:main",
+            "identification_node = tail_identification.identification_node:main",
         ],
     },
 )

@@ -70,7 +70,7 @@ class TailControllerCore:
         self.period_ns = int(round(1e9 / setup.sample_rate_hz))
         self.period_s = setup.sample_period_s
         self.model = TailModel(2.0 * math.pi * setup.natural_frequency_hz, setup.actuator_gain_ue_per_s2_v,
-                               setup.safety.voltage_limit_v)
+                               setup.safety.voltage_limit_v, tail, setup.sample_rate_hz)
         self.safety = ActuatorSafety(setup.safety)
         self.power = PowerMeter(setup.power.capacitance_f, setup.power.window_s, self.period_s)
         self.estimator = make_velocity_estimator(settings.velocity, setup.sample_rate_hz,
@@ -104,6 +104,12 @@ class TailControllerCore:
         old = self.settings
         if settings == old:
             return
+        # The law first: a law that cannot start (a bad neural weight file) raises before anything has changed.
+        if settings.law != old.law:
+            law = make_law(settings.law, self.model, settings)
+            self._outgoing, self.law, self._fade = self.law, law, 0.0
+        else:
+            self.law.configure(settings)
         if settings.velocity != old.velocity:
             self.estimator = make_velocity_estimator(settings.velocity, self.setup.sample_rate_hz,
                                                      self.setup.actuator_gain_ue_per_s2_v)
@@ -111,12 +117,6 @@ class TailControllerCore:
         if settings.tracker != old.tracker:
             self.tracker = ZeroCrossingTracker(settings.tracker, self.setup.sample_rate_hz)
             self.tracker.reset(self._last_valid_strain or 0.0)
-        if settings.law != old.law:
-            self._outgoing = self.law
-            self.law = make_law(settings.law, self.model, settings)
-            self._fade = 0.0
-        else:
-            self.law.configure(settings)
         self.settings = settings
 
     def set_parameters(self, changes: Mapping[str, Any] | Iterable[tuple[str, Any]]) -> ControllerSettings:
@@ -174,12 +174,12 @@ class TailControllerCore:
     def _apply(self, event: Event) -> None:
         try:
             settings = with_parameters(self.settings, event.parameters, self.setup)
-        except ConfigError:  # only a cross-field check can fail here: values were checked on receipt
+            if event.enabled is not None:
+                settings = dataclasses.replace(settings, enabled=event.enabled)
+            self.configure(settings)
+        except ConfigError:  # a cross-field check or a law that cannot start (values were checked on receipt)
             self.rejected_events += 1  # (reported on /diagnostics)
             return
-        if event.enabled is not None:
-            settings = dataclasses.replace(settings, enabled=event.enabled)
-        self.configure(settings)
         self.applied_events += 1
 
     # -- the sample -----------------------------------------------------------------------

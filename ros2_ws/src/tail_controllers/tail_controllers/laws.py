@@ -15,6 +15,7 @@ law (``law`` parameter)   force on tail i             controller state
 ``cubic_velocity``        -G u'^3                     - (u' from the velocity estimator)
 ``ppf``                   G w_i^2 u_f                 u_f'' + 2 z w_f u_f' + w_f^2 u_f = w_f^2 u
 ``saturation``            4 G w_i u_f^2               u_f'' + 2 z w_f u_f' + w_f^2 u_f = 4 w_f u u_f
+``neural``                K C(u_k, u_(k-1))           u_(k-1) (:mod:`tail_controllers.neural_law`)
 ========================  ==========================  ==========================================
 
 Reading of the dissertation (eqs 3.1, 5.1, 6.1-6.4, 7.1-7.4; the OCR is
@@ -85,11 +86,13 @@ ANTI_WINDUP_VOLTAGE_FACTOR = 2.0
 
 @dataclasses.dataclass(frozen=True)
 class TailModel:
-    """What a law knows of its tail: w_i (rad/s), K (ue/(s^2 V)) and the voltage limit (V)."""
+    """What a law knows of its tail: w_i (rad/s), K (ue/(s^2 V)), voltage limit (V), name, sample rate (Hz)."""
 
     natural_frequency_rad_s: float
     actuator_gain_ue_per_s2_v: float
     voltage_limit_v: float
+    tail: str = ""
+    sample_rate_hz: float = 0.0
 
 
 class LawInput(NamedTuple):
@@ -282,9 +285,11 @@ class SaturationAbsorber(_AbsorberLaw):
         return self._volts_per_x2 * self._x * self._x
 
 
+from .neural_law import NeurocontrollerLaw  # noqa: E402 (it subclasses ControlLaw, defined above)
+
 #: Laws by the name the ``law`` parameter takes.
 LAWS = {law.name: law for law in (ZeroLaw, LinearVelocityLaw, CubicVelocityLaw, PositivePositionFeedback,
-                                  SaturationAbsorber)}
+                                  SaturationAbsorber, NeurocontrollerLaw)}
 
 
 def make_law(name: str, tail: TailModel, settings: ControllerSettings) -> ControlLaw:

@@ -34,6 +34,7 @@ import math
 import numpy as np
 
 from .neural_network import MLP, Scaling
+from .settings import NEURAL_REFERENCES
 
 __all__ = ["EMULATOR_NETWORK", "CONTROLLER_NETWORK", "EMULATOR_INPUTS", "CONTROLLER_INPUTS", "REFERENCE_KINDS",
            "emulator_free_run", "Emulator", "Neurocontroller", "ReferenceModel"]
@@ -46,8 +47,8 @@ CONTROLLER_NETWORK = MLP(2, 5, 1, "tanh")
 EMULATOR_INPUTS = ("f(k)", "f(k-1)", "f(k-2)", "y(k-1)", "y(k-2)")
 #: Names of the neurocontroller inputs, in order (ue).
 CONTROLLER_INPUTS = ("y(k-1)", "y(k-2)")
-#: Reference models the neurocontroller can be trained for.
-REFERENCE_KINDS = ("zero", "oscillator")
+#: Reference models the neurocontroller can be trained for (the ``neural.reference`` parameter's choices).
+REFERENCE_KINDS = NEURAL_REFERENCES
 
 
 def emulator_free_run(theta: np.ndarray, y: np.ndarray, f: np.ndarray, n_steps: int,

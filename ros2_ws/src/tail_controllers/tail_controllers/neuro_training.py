@@ -15,10 +15,19 @@ and actuator voltage (:mod:`tail_controllers.neuro_data`):
    Levenberg-Marquardt, the Jacobian by dynamic backpropagation through the
    emulator's own recurrence (:func:`~tail_controllers.neuro_models.emulator_free_run`),
    over seeded windows of the records: steady-state windows (``steady_window_s``
-   from ``steady_after_s`` on) and short windows of the early growth (before
-   the running envelope reaches ``growth_fraction`` of the record's largest
+   from ``steady_after_s`` on) and short windows of the growth (before the
+   running envelope reaches ``growth_fraction`` of the record's largest
    strain). Each window's error is divided by its rms strain, so small and
    large responses count alike.
+
+   Why the growth windows reach 97 % of the steady amplitude: the approach
+   to the limit cycle is where the emulator learns how strongly the
+   amplitude is restored. With windows ending at 30 % (the earlier
+   default) the free run under the proportional-derivative validation
+   input lost 15-20 % of its amplitude in 2 s (12 / 13 % of the strain
+   range, right / left), at 90 % 9.0 / 10.7 %, at 97 % within the 10 %
+   (README, Neural-network control); longer (0.4 s) windows or 50
+   iterations did not help (15 %, 10.7 %).
 
    The voltage weights stay at their least-squares values while the strain
    weights and biases are trained. Why: the response depends on the phase of
@@ -43,7 +52,23 @@ reference model's response from the same state, each trajectory weighted by
 ``amplitude_floor_ue``); its gradient w.r.t. the controller weights is
 backpropagated through time through the emulator
 (:func:`closed_loop_cost`), and minimised by L-BFGS (scipy). Only the
-controller weights change.
+controller weights change. The cost also weighs the mean square of the
+(scaled) command by ``effort_weight`` (0.01). Measured with an earlier
+emulator (growth windows to 30 %): without it the zero-reference networks
+were nearly bang-bang (163 / 160 V rms at rest, 1.2 / 1.4 ue limit cycles);
+with 0.01 51 / 103 V rms and 0.7 / 1.1 ue; with 0.05 the
+oscillator-reference networks gave up the 3 g suppression (94 / 98 % of
+open loop). How much a trained network chatters depends on the local
+minimum: with the shipped emulators and free biases, 0.01 left the left
+zero-reference network in a 10 ue limit cycle at 196 V rms, 0.03 the right
+one at 166 V rms.
+
+The network is **odd** by default (``odd``: its biases held at zero, so
+C(-y) = -C(y) and C(0) = 0): the plant is odd in the strain (its damping,
+stiffness and parametric terms all change sign with u), so the ideal law
+is too, and a free bias gave the networks an offset around which they
+chattered (with free biases the left zero-reference network held the tail
+at rest in a 10 ue limit cycle; odd, 1 ue).
 
 Everything random is drawn from seeded generators; the same records and
 settings give the same weights bit for bit (single-threaded BLAS assumed for
@@ -73,6 +98,7 @@ __all__ = [
     "linear_initial_parameters",
     "EmulatorFit",
     "train_emulator",
+    "emulator_errors",
     "InitialStates",
     "initial_states",
     "closed_loop_cost",
@@ -99,7 +125,7 @@ class EmulatorSettings:
     growth_window_s: float = param(0.2, description="length of a growth window", unit="s", gt=0.0)
     growth_start_fraction: float = param(0.01, description="growth windows start once the envelope exceeds this "
                                          "fraction of the record's largest strain", gt=0.0, lt=1.0)
-    growth_fraction: float = param(0.3, description="growth windows end before the envelope exceeds this fraction",
+    growth_fraction: float = param(0.97, description="growth windows end before the envelope exceeds this fraction",
                                    gt=0.0, le=1.0)
     iterations: int = param(25, description="Levenberg-Marquardt iterations", ge=0)
 
@@ -122,6 +148,9 @@ class ControllerSettings:
     amplitude_floor_ue: float = param(1.0, description="smallest amplitude A in a trajectory's weight 1/A^2",
                                       unit="ue", gt=0.0)
     iterations: int = param(150, description="L-BFGS iterations", ge=0)
+    effort_weight: float = param(0.01, description="weight lambda of the command's mean square (scaled) in the cost",
+                                 ge=0.0)
+    odd: bool = param(True, description="odd network C(-y) = -C(y): its biases held at zero")
 
     def __post_init__(self) -> None:
         validate(self)
@@ -170,7 +199,8 @@ def levenberg_marquardt(residuals: Callable[[np.ndarray, bool], tuple[np.ndarray
 # -- emulator ------------------------------------------------------------------------------------
 def linear_model(records: Sequence[TailRecord], scaling: Scaling, after_s: float) -> np.ndarray:
     """Least-squares coefficients c (6,) of ``y(k) = c . [f(k), f(k-1), f(k-2), y(k-1), y(k-2), 1]`` (scaled)."""
-    parts = [emulator_regressors(r.window(after_s), scaling) for r in records if r.n_samples > after_s * r.sample_rate_hz + 4]
+    parts = [emulator_regressors(r.window(after_s), scaling) for r in records
+             if r.n_samples > after_s * r.sample_rate_hz + 4]
     if not parts:
         raise ConfigError(f"no record is longer than steady_after_s = {after_s:g} s; shorten it or record longer")
     x = np.concatenate([p[0] for p in parts])
@@ -189,6 +219,17 @@ def linear_initial_parameters(coefficients: np.ndarray, rng: np.random.Generator
     w2[0, 0] = norm / LINEAR_UNIT_EPS
     b2[0] = coefficients[5]
     return np.concatenate([w1.ravel(), b1, w2.ravel(), b2])
+
+
+def _biases(network) -> np.ndarray:
+    """Mask of a network's biases b1, b2 in theta."""
+    mask = np.zeros(network.n_parameters, bool)
+    start = 0
+    for i, shape in enumerate(network.shapes):
+        size = int(np.prod(shape))
+        mask[start:start + size] = i % 2 == 1
+        start += size
+    return mask
 
 
 def _voltage_weights() -> np.ndarray:
@@ -276,6 +317,28 @@ def train_emulator(records: Sequence[TailRecord], settings: EmulatorSettings,
     return EmulatorFit(Emulator(theta, scaling), coefficients, tuple(history), settings)
 
 
+def emulator_errors(emulator: Emulator, record: TailRecord, after_s: float = 1.0,
+                    free_run_starts_s: Sequence[float] = (8.0, 12.0),
+                    free_run_s: float = 2.0) -> tuple[float, float]:
+    """Prediction errors of ``emulator`` on a validation record, as fractions of its strain range.
+
+    Returns the largest one-step error over the record from ``after_s`` on
+    (skipping the pluck, which no input carries) and the largest free-run
+    error over ``free_run_s`` from each of ``free_run_starts_s``, both
+    divided by the record's peak-to-peak strain from ``after_s`` on.
+    """
+    first = int(round(after_s * record.sample_rate_hz))
+    n = int(round(free_run_s * record.sample_rate_hz))
+    y = record.strain_ue
+    strain_range = float(np.ptp(y[first:]))
+    one_step = emulator.one_step(y, record.voltage_v)[max(first - 3, 0):] - y[max(first, 3):]
+    free = []
+    for start_s in free_run_starts_s:
+        k0 = int(round(start_s * record.sample_rate_hz))
+        free.append(np.max(np.abs(emulator.free_run(y, record.voltage_v, k0, n) - y[k0:k0 + n])))
+    return float(np.max(np.abs(one_step))) / strain_range, float(max(free)) / strain_range
+
+
 def _check_records(records: Sequence[TailRecord]) -> None:
     if not records:
         raise ConfigError("no training records given")
@@ -342,10 +405,11 @@ def _rollout(theta_c, theta_e, states: InitialStates, n_steps: int):
 
 
 def closed_loop_cost(theta_c: np.ndarray, theta_e: np.ndarray, states: InitialStates,
-                     reference: np.ndarray) -> tuple[float, np.ndarray]:
+                     reference: np.ndarray, effort_weight: float = 0.0) -> tuple[float, np.ndarray]:
     """Cost and its gradient w.r.t. the controller weights, by backpropagation through time.
 
-    Cost ``J = mean_b,j w_b (y_bj - r_bj)^2`` of the closed loop run for
+    Cost ``J = mean_b,j [w_b (y_bj - r_bj)^2 + lambda f_bj^2]`` (lambda =
+    ``effort_weight``, f the scaled command) of the closed loop run for
     ``reference.shape[1]`` steps from ``states`` (network units; the
     controller's output is the emulator's f(k), both scaled by the same
     voltage scale). Step k maps the state s = (y(k-1), y(k-2), f(k-1), f(k-2))
@@ -354,23 +418,24 @@ def closed_loop_cost(theta_c: np.ndarray, theta_e: np.ndarray, states: InitialSt
     the adjoint a = (a_y1, a_y2, a_f1, a_f2) of the next state::
 
         g_y  = 2 w (y(k) - r(k)) / (B n) + a_y1          (on y(k))
-        g_f  = dE/df(k) g_y + a_f1                       (on f(k))
+        g_f  = dE/df(k) g_y + 2 lambda f(k) / (B n) + a_f1   (on f(k))
         dJ/dtheta_c += backprop of g_f through C
         a <- (dE/dy(k-1) g_y + dC/dy(k-1) g_f + a_y2,    dE/dy(k-2) g_y + dC/dy(k-2) g_f,
               dE/df(k-1) g_y + a_f2,                     dE/df(k-2) g_y)
     """
     batch, n_steps = reference.shape
-    ys, _, tape = _rollout(theta_c, theta_e, states, n_steps)
+    ys, fs, tape = _rollout(theta_c, theta_e, states, n_steps)
     residual = ys - reference
     scale = 1.0 / (batch * n_steps)
-    cost = float(np.sum(states.weight[:, None] * residual * residual) * scale)
+    cost = float((np.sum(states.weight[:, None] * residual * residual) + effort_weight * np.sum(fs * fs)) * scale)
     grad = np.zeros(CONTROLLER_NETWORK.n_parameters)
     a_y1 = a_y2 = a_f1 = a_f2 = np.zeros(batch)
     for j in range(n_steps - 1, -1, -1):
         xc, yc, hc, xe, ye, he = tape[j]
         g_y = 2.0 * scale * states.weight * residual[:, j] + a_y1
         _, g_xe = EMULATOR_NETWORK.backward(theta_e, xe, ye, he, g_y[:, None])
-        g_f = g_xe[:, 0] + a_f1  # the output f(k) is the emulator's f(k) input and the next state's f(k-1)
+        # f(k) is the emulator's f(k) input, the effort term's and the next state's f(k-1)
+        g_f = g_xe[:, 0] + 2.0 * scale * effort_weight * fs[:, j] + a_f1
         g_theta, g_xc = CONTROLLER_NETWORK.backward(theta_c, xc, yc, hc, g_f[:, None])
         grad += g_theta
         a_y1, a_y2, a_f1, a_f2 = (g_xe[:, 3] + g_xc[:, 0] + a_y2, g_xe[:, 4] + g_xc[:, 1], g_xe[:, 1] + a_f2,
@@ -406,12 +471,17 @@ def train_controller(emulator: Emulator, records: Iterable[TailRecord], referenc
     target = reference.response(states.y[:, 0], states.y[:, 1], n_steps)
     theta0 = CONTROLLER_NETWORK.initial_parameters(rng)
     theta_e = emulator.theta
+    bounds = None
+    if settings.odd:
+        biases = _biases(CONTROLLER_NETWORK)
+        theta0[biases] = 0.0
+        bounds = [(0.0, 0.0) if b else (None, None) for b in biases]
 
     def fun(theta):
-        return closed_loop_cost(theta, theta_e, states, target)
+        return closed_loop_cost(theta, theta_e, states, target, settings.effort_weight)
 
     initial_cost = fun(theta0)[0]
-    result = optimize.minimize(fun, theta0, jac=True, method="L-BFGS-B",
+    result = optimize.minimize(fun, theta0, jac=True, method="L-BFGS-B", bounds=bounds,
                                options={"maxiter": settings.iterations, "gtol": 1e-12, "ftol": 1e-15})
     return ControllerFit(Neurocontroller(result.x, scaling), reference, initial_cost, float(result.fun),
                          int(result.nit), settings)

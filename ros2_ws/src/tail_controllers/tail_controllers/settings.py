@@ -52,6 +52,8 @@ __all__ = [
     "PPFSettings",
     "SaturationSettings",
     "TrackerSettings",
+    "NEURAL_REFERENCES",
+    "NeuralSettings",
     "ControllerSettings",
     "default_setup",
     "default_settings",
@@ -61,7 +63,7 @@ __all__ = [
 ]
 
 #: Laws by the name the ``law`` parameter takes (implemented in :mod:`tail_controllers.laws`).
-LAW_NAMES = ("zero", "linear_velocity", "cubic_velocity", "ppf", "saturation")
+LAW_NAMES = ("zero", "linear_velocity", "cubic_velocity", "ppf", "saturation", "neural")
 #: Where an absorber's frequency comes from (see :mod:`tail_controllers.frequency_tracking`).
 TUNINGS = ("fixed", "excitation", "estimated")
 #: Velocity estimators (see :mod:`tail_controllers.velocity_estimation`).
@@ -235,6 +237,22 @@ class TrackerSettings:
                               f"{self.band_high_hz:g}")
 
 
+#: Reference models a neurocontroller is trained for (see :mod:`tail_controllers.neuro_models`).
+NEURAL_REFERENCES = ("zero", "oscillator")
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class NeuralSettings:
+    """Neurocontroller (ch. 4): which trained network runs (see :mod:`tail_controllers.neural_law`)."""
+
+    weights_file: str = param("", description="neural weight file of this tail; empty = the shipped one")
+    reference: str = param("zero", description="reference model the network was trained for: zero or oscillator "
+                           "(damping ratio 0.707)", choices=NEURAL_REFERENCES)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class ControllerSettings:
     """Changeable while running (parameters, the enable service, program events)."""
@@ -251,6 +269,7 @@ class ControllerSettings:
     ppf: PPFSettings = param(description="positive position feedback")
     saturation: SaturationSettings = param(description="saturation (quadratic) absorber")
     tracker: TrackerSettings = param(default_factory=TrackerSettings, description="response-frequency tracker")
+    neural: NeuralSettings = param(default_factory=NeuralSettings, description="neurocontroller")
 
     def __post_init__(self) -> None:
         validate(self)

@@ -374,6 +374,7 @@ class BagRecorderNode(Node):
                                        "closing_segment": self.writer.closing,
                                        "open_segment_messages": self.writer.open_segment_messages,
                                        "topics": dict(self._counts),
+                                       "nodes": sorted(self._nodes),
                                        "bag": str(self.path)})
         return response
 

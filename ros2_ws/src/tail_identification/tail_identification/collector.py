@@ -47,8 +47,8 @@ class RigRecord:
 class SampleCollector(Node):
     """Collects the rig's samples; see the module docstring."""
 
-    def __init__(self, **kwargs):
-        super().__init__("sample_collector", **kwargs)
+    def __init__(self, node_name: str = "sample_collector", **kwargs):
+        super().__init__(node_name, **kwargs)
         self._strain = {t: {} for t in TAILS}
         self._command = {t: {} for t in TAILS}
         self._accel: dict[int, float] = {}
@@ -70,6 +70,12 @@ class SampleCollector(Node):
 
     def _on_accel(self, msg: AccelStamped) -> None:
         self._accel.setdefault(ns_from_stamp(msg.header.stamp), msg.accel.linear.z)
+
+    def clear(self) -> None:
+        """Forget every sample collected so far (the next record starts empty)."""
+        for store in (*self._strain.values(), *self._command.values(), self._accel):
+            store.clear()
+        self.latest_ns = -1
 
     def record(self) -> RigRecord:
         """Samples seen on every measured channel, aligned by stamp."""

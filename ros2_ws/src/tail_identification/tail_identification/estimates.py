@@ -4,6 +4,9 @@
   the covariance ``s^2 (J^T J)^-1`` with ``s^2 = SSR / (n - p)`` estimated from
   the residuals themselves (so unmodelled scatter widens the interval instead
   of being ignored), intervals from Student's t with n - p degrees of freedom.
+* :func:`delta_method_estimate`: a smooth function of estimated quantities,
+  ``std^2 = g^T C g`` with g its gradient and C their covariance, Student's t
+  with the degrees of freedom of the fit that gave C.
 * :func:`jackknife_estimates`: from repeating an estimate with each of n
   independent records (e.g. hammer hits) left out, the jackknife variance
   ``(n - 1) / n sum (theta_i - mean)^2``, intervals from Student's t with
@@ -20,7 +23,7 @@ import numpy as np
 from scipy import stats
 from tail_plant_sim.config import ConfigError
 
-__all__ = ["Estimate", "least_squares_estimates", "jackknife_estimates", "CONFIDENCE"]
+__all__ = ["Estimate", "least_squares_estimates", "delta_method_estimate", "jackknife_estimates", "CONFIDENCE"]
 
 #: Default confidence level of every interval in this package.
 CONFIDENCE = 0.95
@@ -88,6 +91,15 @@ def least_squares_estimates(values: np.ndarray, jacobian: np.ndarray, residuals:
         covariance = covariance + extra_covariance
     std = np.sqrt(np.diag(covariance))
     return [_interval(v, s, n - p, confidence) for v, s in zip(values, std)], covariance
+
+
+def delta_method_estimate(value: float, gradient: np.ndarray, covariance: np.ndarray, dof: int, *,
+                          confidence: float = CONFIDENCE) -> Estimate:
+    """Estimate of ``value = g(theta)`` with gradient ``dg / dtheta`` (p,) and covariance (p, p) of theta."""
+    _check_confidence(confidence)
+    gradient = np.asarray(gradient, dtype=float)
+    variance = float(gradient @ np.asarray(covariance, dtype=float) @ gradient)
+    return _interval(value, np.sqrt(max(variance, 0.0)), dof, confidence)
 
 
 def jackknife_estimates(full: np.ndarray, leave_one_out: np.ndarray, *,

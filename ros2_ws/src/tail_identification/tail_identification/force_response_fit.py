@@ -113,6 +113,7 @@ __all__ = [
     "AlgebraicSolution",
     "algebraic_solutions",
     "ForceResponseFit",
+    "exclusion_reason",
     "fit_force_response",
 ]
 
@@ -400,6 +401,9 @@ class ForceResponseFit:
     linear_damping_per_s, quadratic_damping_per_ue, cubic_stiffness_per_s2_ue2, parametric_gain_per_s2_g :
         mu, mq, alpha, eta with their confidence intervals (the W uncertainty included)
     correlation : (4, 4) correlation matrix of the four, in PARAMETER_NAMES order
+    covariance : (4, 4) their covariance (the W uncertainty included)
+    stiffness_sensitivity : (4,) d theta / d W^2 of the fitted parameters (how they move with the W given),
+        for a joint covariance with W^2: cov(theta, W^2) = stiffness_sensitivity var(W^2)
     residuals_g : model minus measured, (F cos gamma, F sin gamma) per point, or F per point without phase
     points : the points fitted
     excluded : (point, reason) of those left out
@@ -414,6 +418,8 @@ class ForceResponseFit:
     cubic_stiffness_per_s2_ue2: Estimate
     parametric_gain_per_s2_g: Estimate
     correlation: np.ndarray
+    covariance: np.ndarray
+    stiffness_sensitivity: np.ndarray
     residuals_g: np.ndarray
     points: tuple[ForceResponsePoint, ...]
     excluded: tuple[tuple[ForceResponsePoint, str], ...]
@@ -428,20 +434,31 @@ class ForceResponseFit:
         return {name: getattr(self, name) for name in PARAMETER_NAMES}
 
 
+def exclusion_reason(amplitude_ue: float, noise_ue: float, largest_ue: float, drift: float, force_g: float,
+                     settle_tolerance: float) -> str | None:
+    """Why a sweep window is not a usable steady state (None if it is): trivial, unsettled or unexcited.
+
+    Trivial: below 20 noise standard deviations or 10 % of the sweep's largest response; unsettled: the
+    amplitude drifts by more than ``settle_tolerance`` (relative) within the window.
+    """
+    if not (amplitude_ue > 20.0 * noise_ue and amplitude_ue > 0.1 * largest_ue):
+        return "trivial response (below 20 noise standard deviations or 10 % of the largest)"
+    if drift > settle_tolerance:
+        return f"not settled: the amplitude changes by {100 * drift:.2g} % within the window"
+    if not force_g > 0.0:
+        return "no excitation measured"
+    return None
+
+
 def _select_points(points: list[ForceResponsePoint], settle_tolerance: float):
     if not points:
         raise ConfigError("the sweep has no measurement windows; record an amplitude_sweep program's measure stages")
     largest = max(points, key=lambda p: p.response_ue)
     used, excluded = [], []
     for p in points:
-        if not (p.response_ue > 20.0 * p.noise_ue and p.response_ue > 0.1 * largest.response_ue):
-            excluded.append((p, "trivial response (below 20 noise standard deviations or 10 % of the largest)"))
-        elif p.drift > settle_tolerance:
-            excluded.append((p, f"not settled: the amplitude changes by {100 * p.drift:.2g} % within the window"))
-        elif not p.force_g > 0.0:
-            excluded.append((p, "no excitation measured"))
-        else:
-            used.append(p)
+        reason = exclusion_reason(p.response_ue, p.noise_ue, largest.response_ue, p.drift, p.force_g,
+                                  settle_tolerance)
+        (excluded.append((p, reason)) if reason else used.append(p))
     if not used and all(r.startswith("trivial") for _, r in excluded):
         raise ConfigError("the sweep has no nontrivial response: the largest amplitude is "
                           f"{largest.response_ue:.3g} ue "
@@ -554,5 +571,5 @@ def fit_force_response(points: Iterable[ForceResponsePoint], natural_frequency_h
     active = tuple(name for name, x, lo, hi in zip(PARAMETER_NAMES, result.x, lower, upper)
                    if x <= lo * (1 + 1e-9) + 1e-12 or x >= hi)
     residuals = result.fun.reshape(-1, 2) if use_phase else result.fun
-    return ForceResponseFit(*estimates, covariance / np.outer(std, std), residuals, tuple(used), tuple(excluded),
-                            start, tuple(algebraic), use_phase, active)
+    return ForceResponseFit(*estimates, covariance / np.outer(std, std), covariance, d_theta, residuals, tuple(used),
+                            tuple(excluded), start, tuple(algebraic), use_phase, active)

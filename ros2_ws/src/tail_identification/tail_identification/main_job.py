@@ -36,13 +36,16 @@ import time
 
 import numpy as np
 from tail_controllers.power import instantaneous_power_w
-from tail_controllers.settings import CubicVelocitySettings, PowerSettings
+from tail_controllers.settings import NEURAL_REFERENCES, CubicVelocitySettings, PowerSettings
 from tail_plant_sim.config import ConfigError
 from tail_plant_sim.excitation import ExcitationProgram, PluckEvent, SineStep, write_program
 from tail_plant_sim.parameters import TAILS
 
 from .bag_reader import read_bag
 from .collector import RigRecord, SampleCollector
+from .main_job_identification import add_arguments as add_identification_arguments
+from .main_job_identification import print_identification, run_identification
+from .neural_comparison import print_neural_comparison, run_neural_comparison
 from .recorded_run import record_run
 from .response import dominant_frequency_hz, harmonic_fit, phase_difference_rad, phase_relation, steady_state
 
@@ -79,6 +82,11 @@ def _parse(argv) -> argparse.Namespace:
     p.add_argument("--cubic-gain-s-per-ue2", type=float, default=CubicVelocitySettings().gain_s_per_ue2,
                    help="cubic velocity feedback gain G of the closed-loop run, s/ue^2 (force -G u'^3)")
     p.add_argument("--open-loop-only", action="store_true", help="skip the closed-loop run")
+    add_identification_arguments(p)
+    p.add_argument("--neural", action="store_true", help="instead: open loop, cubic feedback and the neurocontroller "
+                   "at 1 kHz, each --min-duration-s long (tail_identification.neural_comparison)")
+    p.add_argument("--neural-reference", choices=NEURAL_REFERENCES, default="zero",
+                   help="reference model of the neurocontroller in --neural (default zero)")
     p.add_argument("--domain-id", type=int, default=None, help="ROS domain id (default: ROS_DOMAIN_ID)")
     args = p.parse_args(argv)
     if not args.amplitude_g >= 0 or not args.frequency_hz > 0:
@@ -98,6 +106,8 @@ def run(args: argparse.Namespace) -> dict:
                                            args.pluck_ue, args.pluck_at_s)
     program_file = out / "excitation_program.yaml"
     write_program(program_file, program)
+    if args.neural:
+        return run_neural_comparison(args, program_file)
     response_hz = 0.5 * args.frequency_hz  # principal parametric resonance responds at W/2
     record, fault, wall_s, bag = _run_graph(args, out, program_file, {t: {"law": "zero"} for t in TAILS},
                                             response_hz, "logs", "open_loop")
@@ -111,6 +121,9 @@ def run(args: argparse.Namespace) -> dict:
                                                      closed_fault)
         summary["closed_loop"]["bag"] = str(closed_bag)
         summary["fault"] = summary["fault"] or closed_fault
+        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    if not args.skip_identification and not summary["fault"]:
+        summary["identification"] = run_identification(args, out)
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
 
@@ -331,6 +344,8 @@ def _print(summary: dict, out: str) -> None:
     if closed:
         files += ", closed_loop_strain.csv, closed_loop_strain.npz, comparison.png"
     print(f"  wrote {out}/{files}")
+    if summary.get("identification"):
+        print_identification(summary["identification"])
 
 
 def main(argv=None) -> None:
@@ -343,7 +358,7 @@ def main(argv=None) -> None:
         raise SystemExit(2)
     except KeyboardInterrupt:
         raise SystemExit(130)
-    _print(summary, args.output_dir)
+    (print_neural_comparison if args.neural else _print)(summary, args.output_dir)
     raise SystemExit(1 if summary["fault"] else 0)
 
 

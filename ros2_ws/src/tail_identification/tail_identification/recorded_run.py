@@ -15,6 +15,16 @@ then builds its report from the bag with :func:`~tail_identification.bag_reader.
   executable, started -- and waited for, until its subscriptions are on the
   graph -- before any rig node exists, and stopped with SIGINT (its clean
   stop); it reads the nodes' parameters through their parameter services.
+  The plant does not exit when its run ends: the run's end is its
+  ``/diagnostics`` state (``done`` or ``faulted``, with the number of
+  samples it published), then the recorder is asked (``~/status``) until it
+  holds every graph node's parameters and has received every sample and
+  command, and only then is the graph stopped. Otherwise, on a loaded
+  machine, a short run could end before the recorder reached a node's
+  parameter services (the bag would lack its parameters), and a recorder
+  lagging behind would lose the samples still unacknowledged when their
+  publisher's process exits. A recorder that is not there within
+  ``CATCH_UP_WAIT_S`` is an error naming what it lacks.
   The order matters: discovery is two one-way handshakes, and a plant that
   already sees a late recorder's subscription may publish before the
   recorder has matched the plant's publisher, and those first samples would
@@ -27,6 +37,7 @@ then builds its report from the bag with :func:`~tail_identification.bag_reader.
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import pathlib
 import signal
@@ -35,17 +46,19 @@ import time
 from typing import Any, Callable, Mapping
 
 from tail_plant_sim.parameters import TAILS
-from tail_plant_sim.ros_io import PROGRESS_TOPIC, ns_from_stamp
+from tail_plant_sim.ros_io import BASE_ACCEL_TOPIC, PROGRESS_TOPIC, command_topic, ns_from_stamp, strain_topic
 
 from .bag_recorder import BagRecorderNode, node_parameters, spin_until_quiet
 from .bag_writer import BagError, WriterStats
 from .collector import SampleCollector
-from .graph import InProcessGraph, ProcessGraph, executable_path, ros_args
+from .graph import InProcessGraph, ProcessGraph, executable_path, node_specs, ros_args
 
 __all__ = ["RecordedRun", "record_run", "start_recorder_process", "wait_for_recorder"]
 
 #: A recorder that has not seen a message for this long (wall s) after the plant finished has everything.
 QUIET_S = 0.3
+#: Wall time (s) the recorder may take, after the run, to hold every node's parameters and every sample.
+CATCH_UP_WAIT_S = 30.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -157,8 +170,10 @@ def _run_in_process(bag_path, plant, generator, controllers, recorder_params, *,
 def _run_processes(bag_path, plant, generator, controllers, recorder_params, *, domain_id, collect, stop,
                    progress, progress_period_s, experiment, program, log_dir, timeout_s) -> RecordedRun:
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock as ClockMsg
+    from tail_plant_sim.plant_node import STATUS_NAME as PLANT_STATUS_NAME
     from tail_plant_sim.ros_io import make_executor
 
     env = dict(os.environ)
@@ -167,7 +182,8 @@ def _run_processes(bag_path, plant, generator, controllers, recorder_params, *, 
     log_dir = pathlib.Path(log_dir) if log_dir else None
     if log_dir:
         log_dir.mkdir(parents=True, exist_ok=True)
-    plant = {**plant, "shutdown_when_done": True}
+    plant = {**plant, "shutdown_when_done": False}
+    graph_nodes = {(spec.namespace or "") + "/" + spec.executable for spec in node_specs(plant, generator, controllers)}
     wall0 = time.monotonic()
     deadline = None if timeout_s is None else wall0 + timeout_s
     tick = _Ticker(progress, progress_period_s)
@@ -177,6 +193,15 @@ def _run_processes(bag_path, plant, generator, controllers, recorder_params, *, 
     rig_time = [0.0]
     monitor.create_subscription(ClockMsg, "/clock", lambda m: rig_time.__setitem__(0, ns_from_stamp(m.clock) * 1e-9),
                                 10)
+    plant_end: dict[str, str] = {}  # the plant's diagnostics values once its state is done or faulted
+
+    def on_diagnostics(msg) -> None:
+        for status in msg.status:
+            values = {v.key: v.value for v in status.values}
+            if status.name == PLANT_STATUS_NAME and values.get("state") in ("done", "faulted") and not plant_end:
+                plant_end.update(values, message=status.message)
+
+    monitor.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
     executor = make_executor(context)
     executor.add_node(monitor)
     log = open(log_dir / "bag_recorder.log", "wb") if log_dir else subprocess.DEVNULL
@@ -187,7 +212,7 @@ def _run_processes(bag_path, plant, generator, controllers, recorder_params, *, 
         wait_for_recorder(monitor, executor, recorder, 30.0)
         with ProcessGraph(plant, generator, controllers, env=env, log_dir=str(log_dir) if log_dir else None) as graph:
             plant_proc = graph.processes["plant_simulator"]
-            while plant_proc.poll() is None:
+            while not plant_end and plant_proc.poll() is None:
                 executor.spin_once(timeout_sec=0.05)
                 tick(rig_time[0])
                 if stop is not None and stop(monitor if collect else None):
@@ -195,10 +220,17 @@ def _run_processes(bag_path, plant, generator, controllers, recorder_params, *, 
                     break
                 if deadline is not None and time.monotonic() > deadline:
                     raise TimeoutError(f"the run did not finish within {timeout_s:g} s of wall time")
-            code = plant_proc.poll()
-            if code == 3:
-                fault = "the plant faulted (exit code 3: a tail escaped its potential well; see its log)"
+            if plant_proc.poll() is not None:
+                raise BagError(f"plant_simulator exited with code {plant_proc.returncode} during the run"
+                               + (f"; see {log_dir / 'plant_simulator.log'}" if log_dir else ""))
+            if plant_end.get("state") == "faulted":
+                fault = f"the plant faulted: {plant_end['message']}"
             tick(rig_time[0], force=True)
+            samples = int(plant_end.get("sample", 0))
+            topics = [strain_topic(t) for t in TAILS] + [BASE_ACCEL_TOPIC] + [
+                command_topic(t) for t in TAILS if controllers.get(t) is not None]
+            _wait_for_recorder_to_catch_up(monitor, executor, recorder, graph_nodes,
+                                           {topic: samples for topic in topics}, CATCH_UP_WAIT_S)
             # Let the recorder take the last messages before the graph goes away.
             time.sleep(QUIET_S)
         recorder.send_signal(signal.SIGINT)
@@ -216,6 +248,40 @@ def _run_processes(bag_path, plant, generator, controllers, recorder_params, *, 
         monitor.destroy_node()
         rclpy.shutdown(context=context)
     return RecordedRun(bag_path, rig_time[0], time.monotonic() - wall0, fault, None, stopped)
+
+
+def _wait_for_recorder_to_catch_up(node, executor, process: subprocess.Popen, fqns: set[str],
+                                   counts: Mapping[str, int], timeout_s: float) -> None:
+    """Ask the recorder process (``/bag_recorder/status``) until it holds the parameters of every node in
+    ``fqns`` and has received at least ``counts[topic]`` messages on each topic."""
+    from std_srvs.srv import Trigger
+
+    client = node.create_client(Trigger, "/bag_recorder/status")
+    deadline = time.monotonic() + timeout_s
+    missing = set(fqns) | set(counts)
+    try:
+        while time.monotonic() < deadline:
+            if process.poll() is not None:
+                raise BagError(f"bag_recorder exited with code {process.returncode} before it had every node's parameters")
+            if client.service_is_ready():
+                future = client.call_async(Trigger.Request())
+                while not future.done() and time.monotonic() < deadline:
+                    executor.spin_once(timeout_sec=0.05)
+                if future.done():
+                    status = json.loads(future.result().message)
+                    received = status.get("topics", {})
+                    missing = (fqns - set(status.get("nodes", ()))) | {
+                        f"{topic} ({received.get(topic, 0)} of {n} messages)" for topic, n in counts.items()
+                        if received.get(topic, 0) < n}
+                    if not missing:
+                        return
+            end = time.monotonic() + 0.2
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.05)
+    finally:
+        node.destroy_client(client)
+    raise BagError(f"bag_recorder did not get {', '.join(sorted(missing))} within {timeout_s:g} s of the run's end "
+                   "(node parameters or messages): the bag would be incomplete")
 
 
 def start_recorder_process(params: Mapping[str, Any], env: Mapping[str, str], output=subprocess.DEVNULL,

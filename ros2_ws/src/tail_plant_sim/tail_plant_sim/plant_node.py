@@ -51,6 +51,9 @@ __all__ = ["PlantNodeSettings", "PlantSimulatorNode", "main"]
 WAIT_CHOICES = ("both", "right", "left", "none")
 
 
+#: This node's status name on /diagnostics.
+STATUS_NAME = "plant_simulator: rig"
+
 @dataclasses.dataclass(frozen=True)
 class PlantNodeSettings:
     """How the node drives the rig (as opposed to what the rig is: RigConfig)."""
@@ -386,7 +389,7 @@ class PlantSimulatorNode(Node):
             **self.counters,
         }
         status = DiagnosticStatus(
-            level=level, name="plant_simulator: rig", message=message, hardware_id="twin_tail_sim",
+            level=level, name=STATUS_NAME, message=message, hardware_id="twin_tail_sim",
             values=[KeyValue(key=k, value=str(v)) for k, v in values.items()],
         )
         msg = DiagnosticArray(status=[status])

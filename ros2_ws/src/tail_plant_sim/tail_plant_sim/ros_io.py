@@ -18,6 +18,8 @@ topic                      type                            content
 ``/excitation/segments``   ``std_msgs/String``             JSON excitation segments (see segments.py)
 ``/excitation/progress``   ``std_msgs/String``             JSON progress of the program
 ``/diagnostics``           ``diagnostic_msgs/DiagnosticArray``  rates, timeouts, faults
+``/identification/result`` ``std_msgs/String``             JSON identified parameters (latched)
+``/identification/identify`` ``std_srvs/Trigger`` (service) run the identification now
 =========================  ==============================  =========================================
 
 ``JointState`` is used as "a stamped, named, generalized coordinate": each
@@ -49,6 +51,8 @@ __all__ = [
     "BASE_ACCEL_TOPIC",
     "SEGMENTS_TOPIC",
     "PROGRESS_TOPIC",
+    "IDENTIFICATION_RESULT_TOPIC",
+    "IDENTIFY_SERVICE",
     "stamp_from_ns",
     "ns_from_stamp",
     "run_node",
@@ -77,6 +81,9 @@ LATCHED_QOS = QoSProfile(
 BASE_ACCEL_TOPIC = "/base/accel"
 SEGMENTS_TOPIC = "/excitation/segments"
 PROGRESS_TOPIC = "/excitation/progress"
+#: The identification node's results (JSON in std_msgs/String, latched) and its service (std_srvs/Trigger).
+IDENTIFICATION_RESULT_TOPIC = "/identification/result"
+IDENTIFY_SERVICE = "/identification/identify"
 
 
 def tail_namespace(tail: str) -> str:
@@ -190,9 +197,14 @@ def run_node(name: str, factory: Callable, args=None, exit_code: Callable | None
         if rclpy.ok():
             raise
     finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
+        try:
+            if executor is not None:
+                executor.shutdown()
+            if node is not None:
+                node.destroy_node()
+        except Exception:
+            # The same race at teardown (a full test run once saw "publisher's context is invalid" here).
+            if rclpy.ok():
+                raise
         rclpy.try_shutdown()
     return code[0]

@@ -1,0 +1,171 @@
+"""train_neurocontroller: train chapter 4's emulators and neurocontrollers on the simulated rig, write weight files.
+
+The seeded, documented command that produces the shipped weights
+(``config/neural_weights_right.json``, ``..._left.json``)::
+
+    train_neurocontroller --output-dir ros2_ws/src/tail_controllers/config
+
+Data (ch. 4.4, choices where the dissertation is silent in brackets): the
+rig at 1 ms sampling (``sample_rate_hz`` 1000), the shaker at 3.5 g and
+18 Hz, [4 runs of 12 s, each plucking one tail at 0.5 s -- right 5 ue,
+left 5 ue, right -3 ue, left 10 ue -- so that the records hold both growth
+and steady state], both tails driven by :class:`~tail_controllers.neuro_data.UniformRandomInput`
+of +/- 200 V (the safety layer's default limit) with seeds 10 (s + j) + i
+(run j, tail i, ``--seed`` s, default 0), measurement-noise seed s + j + 1.
+Then per tail: the emulator
+(:func:`~tail_controllers.neuro_training.train_emulator`), and a
+neurocontroller for each reference model -- ``zero`` and ``oscillator``
+(damping ratio 0.707 at the tail's natural frequency) -- through the frozen
+emulator (:func:`~tail_controllers.neuro_training.train_controller`). The
+emulator is validated on a 16 s proportional-derivative run (ch. 4.5;
+kp 0.1 V/ue, kd 0.002 V s/ue) and the figures are kept in the file's
+training metadata.
+
+Bad arguments: one line on stderr, exit code 2, nothing written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import pathlib
+import sys
+import time
+
+from tail_plant_sim.config import ConfigError, to_mapping
+from tail_plant_sim.parameters import TAILS, PlantParameters, load_plant_parameters
+from tail_plant_sim.rig import RigConfig, load_rig_config
+
+from .neuro_data import ProportionalDerivativeInput, UniformRandomInput, records_from_run, simulated_run
+from .neuro_models import REFERENCE_KINDS, ReferenceModel
+from .neuro_training import ControllerSettings, EmulatorSettings, emulator_errors, train_controller, train_emulator
+from .neural_weights import NeuralWeights, save_weights
+
+__all__ = ["TRAINING_PLUCKS", "training_rig", "training_runs", "validation_run", "reference_model", "train_tail",
+           "main"]
+
+#: (tail, strain ue) plucked at 0.5 s in each training run.
+TRAINING_PLUCKS = (("right", 5.0), ("left", 5.0), ("right", -3.0), ("left", 10.0))
+#: Sample rate of the training data and of the networks (the dissertation's 1 ms), Hz.
+TRAINING_SAMPLE_RATE_HZ = 1000.0
+#: Damping ratio of the oscillator reference (ch. 4.6).
+OSCILLATOR_DAMPING_RATIO = 0.707
+#: Validation run: proportional and derivative gains (V/ue, V s/ue), duration (s), seed.
+VALIDATION_PD = (0.1, 0.002)
+VALIDATION_DURATION_S = 16.0
+VALIDATION_SEED = 99
+
+
+def training_rig(rig: RigConfig | None = None) -> RigConfig:
+    """The shipped rig at the networks' 1 kHz sample rate."""
+    return dataclasses.replace(rig or load_rig_config(), sample_rate_hz=TRAINING_SAMPLE_RATE_HZ)
+
+
+def training_runs(plant: PlantParameters, rig: RigConfig, amplitude_g: float, frequency_hz: float,
+                  duration_s: float, voltage_v: float, seed: int, plucks=TRAINING_PLUCKS):
+    """The training runs (module docstring): uniform random input on both tails, one pluck each."""
+    return [simulated_run(plant, dataclasses.replace(rig, seed=seed + j + 1), amplitude_g, frequency_hz, duration_s,
+                          {t: UniformRandomInput(voltage_v, 10 * (seed + j) + i) for i, t in enumerate(TAILS)},
+                          pluck_tail=tail, pluck_strain_ue=strain)
+            for j, (tail, strain) in enumerate(plucks)]
+
+
+def validation_run(plant: PlantParameters, rig: RigConfig, amplitude_g: float, frequency_hz: float,
+                   voltage_limit_v: float):
+    """The proportional-derivative validation run (ch. 4.5) on both tails."""
+    kp, kd = VALIDATION_PD
+    return simulated_run(plant, dataclasses.replace(rig, seed=VALIDATION_SEED), amplitude_g, frequency_hz,
+                         VALIDATION_DURATION_S,
+                         {t: ProportionalDerivativeInput(kp, kd, rig.sample_rate_hz, voltage_limit_v) for t in TAILS})
+
+
+def reference_model(kind: str, plant: PlantParameters, tail: str, sample_rate_hz: float) -> ReferenceModel:
+    """The ``zero`` or ``oscillator`` (zeta 0.707 at the tail's natural frequency) reference."""
+    if kind == "zero":
+        return ReferenceModel("zero", sample_rate_hz, plant.tail(tail).natural_frequency_hz, 0.0)
+    return ReferenceModel("oscillator", sample_rate_hz, plant.tail(tail).natural_frequency_hz,
+                          OSCILLATOR_DAMPING_RATIO)
+
+
+def train_tail(tail: str, records, plant: PlantParameters, emulator_settings: EmulatorSettings,
+               controller_settings: ControllerSettings, kinds=REFERENCE_KINDS, validation=None,
+               training: dict | None = None) -> NeuralWeights:
+    """One tail's emulator and neurocontrollers from its records; ``validation``: a record to score the emulator on."""
+    records = list(records)
+    rate = records[0].sample_rate_hz
+    emulator_fit = train_emulator(records, emulator_settings)
+    info = dict(training or {})
+    info["emulator"] = {"settings": to_mapping(emulator_settings), "rms_history": list(emulator_fit.history),
+                        "records": [r.description for r in records]}
+    if validation is not None:
+        one_step, free_run = emulator_errors(emulator_fit.emulator, validation)
+        info["emulator"]["validation"] = {"record": validation.description,
+                                          "one_step_error_fraction_of_range": one_step,
+                                          "free_run_2s_error_fraction_of_range": free_run}
+    controllers, references, controller_training = {}, {}, {}
+    for kind in kinds:
+        reference = reference_model(kind, plant, tail, rate)
+        fit = train_controller(emulator_fit.emulator, records, reference, controller_settings)
+        controllers[kind], references[kind] = fit.controller, reference
+        controller_training[kind] = {"settings": to_mapping(controller_settings), "initial_cost": fit.initial_cost,
+                                     "final_cost": fit.final_cost, "iterations": fit.iterations}
+    return NeuralWeights(tail, rate, emulator_fit.emulator, controllers, references, info, controller_training)
+
+
+def _parse(argv) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="train_neurocontroller", description=__doc__.splitlines()[0])
+    p.add_argument("--output-dir", default="out/neural_weights", help="folder for neural_weights_<tail>.json")
+    p.add_argument("--amplitude-g", type=float, default=3.5, help="shaker amplitude of the training runs, g")
+    p.add_argument("--frequency-hz", type=float, default=18.0, help="shaker frequency, Hz")
+    p.add_argument("--duration-s", type=float, default=12.0, help="length of each training run, s")
+    p.add_argument("--voltage-v", type=float, default=200.0, help="amplitude of the random training input, V")
+    p.add_argument("--seed", type=int, default=0, help="seed of the data and of the training")
+    p.add_argument("--tails", choices=TAILS, nargs="+", default=list(TAILS), help="tails to train")
+    args = p.parse_args(argv)
+    if not (args.amplitude_g > 0 and args.frequency_hz > 0 and args.duration_s > 0 and args.voltage_v > 0):
+        p.error("--amplitude-g, --frequency-hz, --duration-s and --voltage-v must be > 0")
+    if args.seed < 0:
+        p.error("--seed must be >= 0")
+    return args
+
+
+def main(argv=None) -> None:
+    """Entry point of ``ros2 run tail_controllers train_neurocontroller``."""
+    args = _parse(sys.argv[1:] if argv is None else argv)
+    try:
+        plant, rig = load_plant_parameters(), training_rig()
+        started = time.monotonic()
+        runs = training_runs(plant, rig, args.amplitude_g, args.frequency_hz, args.duration_s, args.voltage_v,
+                             args.seed)
+        validation = validation_run(plant, rig, args.amplitude_g, args.frequency_hz, args.voltage_v)
+        training = {"command": "train_neurocontroller " + " ".join(sys.argv[1:] if argv is None else argv),
+                    "data": {"amplitude_g": args.amplitude_g, "frequency_hz": args.frequency_hz,
+                             "duration_s": args.duration_s, "random_input_v": args.voltage_v, "seed": args.seed,
+                             "plucks": [list(p) for p in TRAINING_PLUCKS], "sample_rate_hz": rig.sample_rate_hz}}
+        weights = {}
+        for tail in args.tails:
+            records = [records_from_run(r, f"run {j}: {args.amplitude_g:g} g, {args.frequency_hz:g} Hz, uniform "
+                                           f"random +/- {args.voltage_v:g} V", (tail,))[tail]
+                       for j, r in enumerate(runs)]
+            check = records_from_run(validation, "proportional-derivative validation run", (tail,))[tail]
+            weights[tail] = train_tail(tail, records, plant, EmulatorSettings(seed=args.seed),
+                                       ControllerSettings(seed=args.seed), validation=check, training=training)
+            v = weights[tail].training["emulator"]["validation"]
+            print(f"{tail}: emulator one-step error {100 * v['one_step_error_fraction_of_range']:.2f} %, free run "
+                  f"{100 * v['free_run_2s_error_fraction_of_range']:.1f} % of the strain range; "
+                  + ", ".join(f"{k} controller cost {c['initial_cost']:.3g} -> {c['final_cost']:.3g}"
+                              for k, c in weights[tail].controller_training.items()), flush=True)
+    except ConfigError as err:
+        print(f"train_neurocontroller: error: {err}", file=sys.stderr)
+        raise SystemExit(2)
+    except KeyboardInterrupt:
+        raise SystemExit(130)
+    out = pathlib.Path(args.output_dir)
+    for tail, w in weights.items():
+        save_weights(out / f"neural_weights_{tail}.json", w)
+    print(f"wrote {', '.join(str(out / f'neural_weights_{t}.json') for t in weights)} "
+          f"({time.monotonic() - started:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
