@@ -4,8 +4,8 @@
 
 Prints the emulators' validation figures (kept in the weight files), the 3 g
 suppression for both references, the ch. 4.7 generalization case, and the
-oscillator reference's decay of a 4 ue pluck at rest (0 g) against the
-reference envelope 4 exp(-zeta w t).
+oscillator reference's decay of a 4 ue pluck at rest (0 g) against
+the reference oscillator released from rest at 4 ue, both as running maxima of |strain|.
 """
 
 from __future__ import annotations
@@ -73,8 +73,11 @@ def main() -> None:
         for i, (tail, k0) in enumerate((("right", 3000), ("left", 4000))):
             y = r.strain_ue[k0:k0 + 200, i]
             envelope = [float(np.abs(y[k:]).max()) for k in (0, 20, 40, 80)]
-            expected = reference_model("oscillator", plant, tail, rig.sample_rate_hz).envelope(
-                4.0, np.array([0.0, 0.02, 0.04, 0.08]))
+            # The reference released from rest at the pluck's 4 ue, measured the same way (running max of
+            # |r|): for zeta = 0.707 that is not 4 exp(-zeta w t) -- r = 4 sqrt(2) exp(-zeta w t) cos(w_d t - pi/4).
+            r_ref = reference_model("oscillator", plant, tail, rig.sample_rate_hz).response(
+                np.array(4.0), np.array(4.0), 200)
+            expected = [float(np.abs(r_ref[k:]).max()) for k in (0, 20, 40, 80)]
             print(f"    {tail}: " + ", ".join(f"{a:.2f}" for a in envelope) + "  reference "
                   + ", ".join(f"{a:.2f}" for a in expected))
 

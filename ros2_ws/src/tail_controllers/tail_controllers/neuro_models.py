@@ -205,9 +205,3 @@ class ReferenceModel:
             r1, r2 = r, r1
         return out
 
-    def envelope(self, amplitude0: float, t_s: np.ndarray) -> np.ndarray:
-        """``amplitude0 exp(-zeta w t)``: the decay envelope of the oscillator (zero: 0 after t = 0)."""
-        t_s = np.asarray(t_s, float)
-        if self.kind == "zero":
-            return np.where(t_s <= 0, amplitude0, 0.0)
-        return amplitude0 * np.exp(-self.damping_ratio * 2.0 * math.pi * self.natural_frequency_hz * t_s)
