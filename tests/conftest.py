@@ -28,6 +28,12 @@ for pkg in ("tail_plant_sim", "tail_controllers", "tail_identification"):
     sys.path.insert(0, str(SRC / pkg))
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+# Fast DDS over UDP only, no shared-memory transport: tests SIGKILL ROS processes on purpose, and a
+# participant created later that opens a shared-memory port segment left behind by a killed peer can
+# segfault inside Fast DDS (eProsima/Fast-DDS#6501; ROS 2's own launch_ros#562 and system_tests#605
+# disable SHM in tests for the same reason). A CI run lost a pytest worker that way. Every process a test
+# starts inherits this; the rig itself (main job, benchmarks) keeps the default transports.
+os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
 
 # Domain ids 1..100 are usable on Linux with the default port mapping. A test holds an exclusive
 # lock on its id for its whole duration, so test runs in parallel on one machine never share one.
