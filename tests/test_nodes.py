@@ -208,6 +208,46 @@ def test_generator_reports_progress_through_the_program(program_file, ros_domain
     assert left == sorted(left, reverse=True)
 
 
+def test_generator_holds_the_program_until_its_segment_subscribers_are_matched(program_file, ros_domain):
+    import rclpy
+    from tail_plant_sim.excitation_node import ExcitationGeneratorNode
+    from tail_plant_sim.ros_io import SEGMENTS_TOPIC, make_executor
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    got = {"first": [], "second": []}
+    nodes = []
+    try:
+        generator = ExcitationGeneratorNode(context=context, parameter_overrides=[
+            rclpy.parameter.Parameter("program_file", value=str(program_file)),
+            rclpy.parameter.Parameter("min_segment_subscribers", value=2)])
+        first = Node("first_listener", context=context)
+        first.create_subscription(String, SEGMENTS_TOPIC, got["first"].append, LATCHED_QOS)
+        nodes += [generator, first]
+        executor = make_executor(context)
+        for n in nodes:
+            executor.add_node(n)
+
+        def spin(seconds, until=lambda: False):
+            end = time.monotonic() + seconds
+            while time.monotonic() < end and not until():
+                executor.spin_once(timeout_sec=0.05)
+
+        spin(1.5)  # one subscriber of two: nothing is published, however long it waits
+        assert got["first"] == [] and generator._published == []
+        second = Node("second_listener", context=context)
+        second.create_subscription(String, SEGMENTS_TOPIC, got["second"].append, LATCHED_QOS)
+        nodes.append(second)
+        executor.add_node(second)
+        spin(30.0, until=lambda: got["first"] and got["second"])
+        assert got["first"] and [m.data for m in got["first"]] == [m.data for m in got["second"]]
+        executor.shutdown()
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.shutdown(context=context)
+
+
 def _start(exe, *args, env):
     return subprocess.Popen([str(exe), *args], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             start_new_session=True)

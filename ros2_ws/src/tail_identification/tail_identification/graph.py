@@ -185,6 +185,9 @@ def node_specs(plant: Mapping[str, Any], generator: Mapping[str, Any] | None,
                       dict(controllers[tail]), True)
              for tail in TAILS if controllers.get(tail) is not None]
     if generator is not None:
+        # The program is held until the plant and every controller are matched to its segments (see
+        # tail_plant_sim.excitation_node): discovery across processes can take seconds on a loaded machine.
+        generator = {"min_segment_subscribers": 1 + len(specs), **generator}
         specs.append(NodeSpec("excitation_generator", "tail_plant_sim", "excitation_generator", None,
                               dict(generator), True))
     specs.append(NodeSpec("plant_simulator", "tail_plant_sim", "plant_simulator", None, dict(plant), False))

@@ -6,6 +6,13 @@ segments and publishes each one ``lookahead_s`` of rig time before it
 applies, on a latched topic, so the plant never has to wait for it in normal
 operation. It follows rig time on ``/clock`` and reports progress (step, stage,
 time left) on ``/excitation/progress`` and in its log.
+
+With ``min_segment_subscribers`` it holds the program until that many
+subscriptions are matched to its segments topic (the graph sets the plant
+plus each controller): in lockstep the plant waits for the first segment, so
+every controller then has the program before the first sample however long
+discovery takes (a controller waits only ``segment_wait_s`` for a segment).
+It waits at most ``subscriber_wait_s`` of wall time, then starts and warns.
 """
 
 from __future__ import annotations
@@ -14,6 +21,7 @@ import dataclasses
 import json
 import time
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
@@ -49,6 +57,10 @@ class GeneratorSettings:
                                 unit="s")
     lookahead_s: float = param(2.0, description="publish segments this far ahead of rig time", unit="s", gt=0.0)
     progress_period_s: float = param(1.0, description="progress report period in rig time", unit="s", gt=0.0)
+    min_segment_subscribers: int = param(0, description="hold the program until this many subscriptions are matched "
+                                         "to the segments topic (0 = start at once)", ge=0)
+    subscriber_wait_s: float = param(30.0, description="wall time the program is held for min_segment_subscribers",
+                                     unit="s", gt=0.0)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -82,13 +94,35 @@ class ExcitationGeneratorNode(Node):
         self._last_step = None
         self._wall_mark = None
         self.done = False
+        self._hold_until = time.monotonic() + self.settings.subscriber_wait_s
+        self._hold_timer = None
         if self.settings.start_time_s >= 0.0:
-            self._begin(int(round(self.settings.start_time_s * 1e9)))
+            if self._subscribers_ready():
+                self._begin(int(round(self.settings.start_time_s * 1e9)))
+            else:
+                self._hold_timer = self.create_timer(0.05, self._check_hold,
+                                                     clock=Clock(clock_type=ClockType.STEADY_TIME))
         duration = self.program.duration_s
         self.get_logger().info(
             f"program: {self.program.step_count()} step(s), {self.program.output} output, "
             f"{'until stopped' if duration is None else f'{duration:g} s'}"
         )
+
+    def _subscribers_ready(self) -> bool:
+        if self._segment_pub.get_subscription_count() >= self.settings.min_segment_subscribers:
+            return True
+        if time.monotonic() < self._hold_until:
+            return False
+        self.get_logger().warn(
+            f"only {self._segment_pub.get_subscription_count()} of {self.settings.min_segment_subscribers} segment "
+            f"subscribers after {self.settings.subscriber_wait_s:g} s: starting the program anyway")
+        self._hold_until = float("-inf")  # warn once
+        return True
+
+    def _check_hold(self) -> None:
+        if self._offset_ns is None and self._subscribers_ready():
+            self._hold_timer.cancel()
+            self._begin(int(round(self.settings.start_time_s * 1e9)))
 
     def _begin(self, offset_ns: int) -> None:
         self._offset_ns = offset_ns
@@ -110,6 +144,8 @@ class ExcitationGeneratorNode(Node):
     def _on_clock(self, msg: ClockMsg) -> None:
         t_ns = ns_from_stamp(msg.clock)
         if self._offset_ns is None:
+            if self.settings.start_time_s >= 0.0 or not self._subscribers_ready():
+                return  # held for subscribers (start_time_s >= 0: the hold timer begins the program)
             self._begin(t_ns)
         self._publish_until(t_ns)
         self._report(t_ns)
