@@ -101,7 +101,7 @@ def _play(ros_domain, bag, count, **params):
         ctx.spin_until(lambda: (player.done or player.settings.loop) and len(listener.got) >= count)
         end = time.monotonic() + 0.2
         ctx.spin_until(lambda: time.monotonic() > end)
-        listener.pass_started = player._wall0  # the player's schedule origin (monotonic, this process)
+        listener.pass_started = player.pass_started_wall_s  # the player's schedule origin (monotonic)
         return listener
     finally:
         ctx.close()

@@ -103,7 +103,7 @@ class BagPlayerNode(Node):
         self.state = "waiting"
         self._stream = None
         self._next = None
-        self._wall0 = 0.0
+        self.pass_started_wall_s = 0.0  # monotonic wall time of this pass's start: the schedule's origin
         self._next_tick_ns = self.first_ns
         self._deadline = time.monotonic() + s.startup_timeout_s
         self._timer = self.create_timer(_TICK_S, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -119,7 +119,7 @@ class BagPlayerNode(Node):
     def _start_pass(self) -> None:
         self._stream = iter_messages(self.info, self.topics, start_ns=self.first_ns)
         self._next = next(self._stream, None)
-        self._wall0 = time.monotonic()
+        self.pass_started_wall_s = time.monotonic()
         self._next_tick_ns = self.first_ns
         self.passes += 1
         self.state = "playing"
@@ -145,7 +145,7 @@ class BagPlayerNode(Node):
             budget, now_ns = s.batch_messages, None
         else:
             budget = None
-            now_ns = self.first_ns + int((time.monotonic() - self._wall0) * s.rate * 1e9)
+            now_ns = self.first_ns + int((time.monotonic() - self.pass_started_wall_s) * s.rate * 1e9)
         for _ in itertools.count() if budget is None else range(budget):
             if self._next is None:
                 break
