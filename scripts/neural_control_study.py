@@ -1,11 +1,12 @@
 """The README's Neural-network control figures, from the shipped weight files on the true plant (simulate()).
 
-    source scripts/env.sh && python scripts/neural_control_study.py      # about half a minute
+    source scripts/env.sh && python scripts/neural_control_study.py      # about a minute
 
-Prints the emulators' validation figures (kept in the weight files), the 3 g
-suppression for both references, the ch. 4.7 generalization case, and the
-oscillator reference's decay of a 4 ue pluck at rest (0 g) against
-the reference oscillator released from rest at 4 ue, both as running maxima of |strain|.
+Prints the emulators' validation figures (kept in the weight files) and on
+two held-out PD runs, the 3 g suppression for both references, the ch. 4.7
+generalization case, the networks at rest and the zero reference's pluck
+decay (0 g), and the oscillator reference's decay after switch-on against
+the reference envelope (``tail_controllers.reference_decay``) at 3 g and 0 g.
 """
 
 from __future__ import annotations
@@ -21,7 +22,11 @@ for pkg in ("tail_plant_sim", "tail_controllers"):
 import numpy as np  # noqa: E402
 from tail_controllers.core import make_controllers  # noqa: E402
 from tail_controllers.neural_weights import load_weights, shipped_weights_path  # noqa: E402
-from tail_controllers.train_neurocontroller import reference_model, training_rig  # noqa: E402
+from tail_controllers.neuro_data import ProportionalDerivativeInput, records_from_run, simulated_run  # noqa: E402
+from tail_controllers.neuro_training import emulator_errors  # noqa: E402
+from tail_controllers.reference_decay import reference_decay  # noqa: E402
+from tail_controllers.train_neurocontroller import (VALIDATION_DURATION_S, VALIDATION_PD,  # noqa: E402
+                                                    training_rig)
 from tail_plant_sim.excitation import PluckEvent, sine_program  # noqa: E402
 from tail_plant_sim.parameters import TAILS, load_plant_parameters  # noqa: E402
 from tail_plant_sim.simulation import simulate  # noqa: E402
@@ -69,17 +74,53 @@ def main() -> None:
         r = simulate(plant, rig, sine_program(0.0, 18.0, plucks=plucks), 5.0, neural(reference))
         rest, v = peak(r, 2000, 3000), vrms(r, 2000, 3000)
         print(f"0 g, {reference} reference: at rest (2-3 s) peak {rest[0]:.2f} / {rest[1]:.2f} ue at {v[0]:.0f} / "
-              f"{v[1]:.0f} V rms; 4 ue pluck, envelope at 0, 20, 40, 80 ms vs the reference's:")
-        for i, (tail, k0) in enumerate((("right", 3000), ("left", 4000))):
-            y = r.strain_ue[k0:k0 + 200, i]
-            envelope = [float(np.abs(y[k:]).max()) for k in (0, 20, 40, 80)]
-            # The reference released from rest at the pluck's 4 ue, measured the same way (running max of
-            # |r|): for zeta = 0.707 that is not 4 exp(-zeta w t) -- r = 4 sqrt(2) exp(-zeta w t) cos(w_d t - pi/4).
-            r_ref = reference_model("oscillator", plant, tail, rig.sample_rate_hz).response(
-                np.array(4.0), np.array(4.0), 200)
-            expected = [float(np.abs(r_ref[k:]).max()) for k in (0, 20, 40, 80)]
-            print(f"    {tail}: " + ", ".join(f"{a:.2f}" for a in envelope) + "  reference "
-                  + ", ".join(f"{a:.2f}" for a in expected))
+              f"{v[1]:.0f} V rms")
+        if reference == "zero":
+            print("  4 ue pluck with the law on, envelope (running max of |strain|) at 0, 20, 40 ms:")
+            for i, (tail, k0) in enumerate((("right", 3000), ("left", 4000))):
+                y = r.strain_ue[k0:k0 + 200, i]
+                print(f"    {tail}: " + ", ".join(f"{float(np.abs(y[k:]).max()):.2f}" for k in (0, 20, 40)))
+
+    print("oscillator reference, switched on 0.1 s after a pluck (tail_controllers.reference_decay): true-strain "
+          "envelope vs the reference's from the same state at 0, 10, ... 50 ms")
+    for amplitude_g in (3.0, 0.0):
+        for pluck_ue in (2.0, 3.0):
+            decays = reference_decay(plant, rig, lambda: make_controllers(
+                plant, rig, {"law": "neural", "neural.reference": "oscillator", "enabled": False,
+                             "transfer_time_s": 0.0}), 0.707, amplitude_g, pluck_ue)
+            for tail, d in decays.items():
+                print(f"  {amplitude_g:g} g, {pluck_ue:g} ue pluck, {tail} (A0 {d.start_amplitude_ue:.2f} ue): "
+                      + " ".join(f"{a:.2f}" for a in d.envelope_ue) + " | reference "
+                      + " ".join(f"{a:.2f}" for a in d.reference_ue) + " | error "
+                      + " ".join(f"{100 * e:+.0f}" for e in d.errors) + f" % (worst {100 * d.worst_error:.0f} %); "
+                      f"peak {d.peak_voltage_v:.0f} V, residual {d.residual_ue:.2f} ue")
+
+    def left_only(right_law):  # the left tail's network with the right tail's controller on or off
+        def cores():
+            out = make_controllers(plant, rig, {"law": "neural", "neural.reference": "oscillator", "enabled": False,
+                                                "transfer_time_s": 0.0})
+            if right_law == "zero":
+                out.update(make_controllers(plant, rig, {"law": "zero", "enabled": False}, tails=("right",)))
+            return out
+        return cores
+
+    for amplitude_g in (3.0, 0.0):
+        worst = {law: [100 * reference_decay(plant, rig, left_only(law), 0.707, amplitude_g, pluck)["left"].worst_error
+                       for pluck in (2.0, 3.0)] for law in ("neural", "zero")}
+        print(f"  {amplitude_g:g} g, left tail's worst error (2 / 3 ue plucks): right controller on "
+              f"{worst['neural'][0]:.1f} / {worst['neural'][1]:.1f} %, off {worst['zero'][0]:.1f} / "
+              f"{worst['zero'][1]:.1f} %")
+
+    kp, kd = VALIDATION_PD
+    for seed, (tail, strain) in ((98, ("left", 4.0)), (97, ("right", -4.0))):
+        run = simulated_run(plant, dataclasses.replace(rig, seed=seed), 3.5, 18.0, VALIDATION_DURATION_S,
+                            {t: ProportionalDerivativeInput(kp, kd, rig.sample_rate_hz, 200.0) for t in TAILS},
+                            pluck_tail=tail, pluck_strain_ue=strain)
+        errors = [emulator_errors(load_weights(shipped_weights_path(t), t, rig.sample_rate_hz).emulator,
+                                  records_from_run(run, "held out", (t,))[t]) for t in TAILS]
+        print(f"held-out PD run (seed {seed}, {tail} plucked {strain:g} ue): emulator one-step "
+              f"{100 * errors[0][0]:.2f} / {100 * errors[1][0]:.2f} %, free run 2 s {100 * errors[0][1]:.1f} / "
+              f"{100 * errors[1][1]:.1f} % of the range (right / left)")
 
 
 if __name__ == "__main__":

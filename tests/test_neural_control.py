@@ -19,6 +19,7 @@ from tail_controllers.core import make_controllers
 from tail_controllers.neural_weights import load_weights, shipped_weights_path
 from tail_controllers.neuro_data import records_from_run
 from tail_controllers.neuro_training import emulator_errors
+from tail_controllers.reference_decay import oscillator_free_response, reference_decay, running_max
 from tail_controllers.train_neurocontroller import training_rig, validation_run
 from tail_identification.response import harmonic_fit, phase_difference_rad, phase_relation
 from tail_plant_sim.config import ConfigError
@@ -81,6 +82,38 @@ def test_neurocontroller_suppresses_the_3g_parametric_resonance_on_the_true_plan
     assert closed.fault is None
     ratio = last_peak_ue(closed) / open_peak
     assert np.all(ratio < 0.10), ratio
+
+
+@pytest.mark.parametrize("pluck_ue", [2.0, 3.0])
+def test_oscillator_reference_decay_follows_the_reference_envelope_on_the_true_plant(pluck_ue):
+    """The 0.707 reference at 3 g (the shaker on, as the networks are trained and used): switched on 0.1 s
+    after a pluck inside the PZTs' authority, each tail's decay stays within 20 % of the reference
+    oscillator's envelope from the same true state, at the instants where the reference is above 0.5 ue
+    (tail_controllers.reference_decay), and then rests at the noise-driven floor, not in a limit cycle.
+    With the shaker off the left tail is at the bound (README, Neural-network control)."""
+    cores = lambda: neurocontrollers("oscillator", enabled=False, transfer_time_s=0.0)  # noqa: E731
+    for tail, decay in reference_decay(PLANT, RIG, cores, 0.707, 3.0, pluck_ue).items():
+        assert pluck_ue - 0.5 < decay.start_amplitude_ue < 4.0, decay.start_amplitude_ue
+        assert decay.compared.sum() >= 4, decay.reference_ue
+        assert decay.worst_error <= 0.20, (tail, np.round(100 * decay.errors))
+        assert decay.residual_ue < 0.5, (tail, decay.residual_ue)
+
+
+def test_the_reference_decay_measure_passes_an_ideal_law_and_fails_a_weak_one():
+    """The measure itself, on the oscillator's own free response and on a tail with the law off."""
+    from scipy.integrate import solve_ivp
+
+    t = np.arange(0.0, 0.2, 1e-3)
+    w = 2 * math.pi * 9.1
+    numeric = solve_ivp(lambda _, x: [x[1], -2 * 0.707 * w * x[1] - w * w * x[0]], (0.0, t[-1]), [3.0, 40.0],
+                        method="DOP853", t_eval=t, rtol=1e-11, atol=1e-12).y[0]
+    np.testing.assert_allclose(oscillator_free_response(3.0, 40.0, 9.1, 0.707, t), numeric, atol=1e-8)
+    envelope = running_max(numeric)
+    assert envelope[0] == np.max(np.abs(numeric)) and np.all(np.diff(envelope) <= 0)
+    # a tail left uncontrolled (the zero law) barely decays: the measure must reject it
+    off = reference_decay(PLANT, RIG, lambda: make_controllers(PLANT, RIG, {"law": "zero", "enabled": False}),
+                          0.707, 0.0)
+    assert all(d.worst_error > 1.0 for d in off.values()), {t: d.worst_error for t, d in off.items()}
 
 
 def test_trained_on_the_high_amplitude_solution_it_also_controls_the_lower_amplitude_one():

@@ -10,6 +10,7 @@ through time through the frozen emulator over the horizon.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -18,8 +19,10 @@ from tail_controllers.neural_network import MLP, Scaling
 from tail_controllers.neural_weights import NeuralWeights, load_weights, save_weights
 from tail_controllers.neuro_data import records_from_run
 from tail_controllers.neuro_models import CONTROLLER_NETWORK, EMULATOR_NETWORK, Emulator, emulator_free_run
-from tail_controllers.neuro_training import ControllerSettings, EmulatorSettings, InitialStates, closed_loop_cost
-from tail_controllers.train_neurocontroller import train_tail, training_rig, training_runs
+from tail_controllers.neuro_training import (EmulatorSettings, InitialStates, closed_loop_cost, emulator_errors,
+                                             train_emulator)
+from tail_controllers.train_neurocontroller import (CONTROLLER_SETTINGS, decay_runs, train_tail, training_rig,
+                                                    training_runs)
 from tail_plant_sim.config import ConfigError
 from tail_plant_sim.parameters import load_plant_parameters
 
@@ -108,22 +111,71 @@ def test_closed_loop_gradient_through_the_emulator_matches_central_differences(e
 
 # -- seeded training and weight files ------------------------------------------------------------------
 REDUCED_EMULATOR = dict(steady_after_s=1.5, steady_windows=2, steady_window_s=0.3, growth_windows=2,
-                        growth_window_s=0.1, iterations=2)
+                        growth_window_s=0.1, decay_windows=2, decay_window_s=0.1, iterations=2, restarts=1)
 REDUCED_CONTROLLER = dict(initial_states=8, horizon_s=0.02, iterations=4)
 
 
 @pytest.fixture(scope="module")
 def reduced_data():
-    """Short training runs (2.5 s, 3.5 g, 18 Hz) of the shipped recipe, and the plant."""
+    """Short runs (2.5 s) of the shipped recipe: training runs at 3.5 g, 18 Hz and a decay run at 0 g."""
     plant = load_plant_parameters()
     runs = training_runs(plant, training_rig(), 3.5, 18.0, 2.5, 200.0, seed=0, plucks=(("right", 5.0), ("left", 5.0)))
-    return plant, [records_from_run(r, f"reduced run {j}", ("right",))["right"] for j, r in enumerate(runs)]
+    decay = decay_runs(plant, training_rig(), 2.5, seed=0)[0]
+    return (plant, [records_from_run(r, f"reduced run {j}", ("right",))["right"] for j, r in enumerate(runs)],
+            [records_from_run(decay, "reduced decay run", ("right",))["right"]])
 
 
 def _reduced_training(reduced_data, seed: int) -> NeuralWeights:
-    plant, records = reduced_data
-    return train_tail("right", records, plant, EmulatorSettings(seed=seed, **REDUCED_EMULATOR),
-                      ControllerSettings(seed=seed, **REDUCED_CONTROLLER))
+    plant, records, decay = reduced_data
+    settings = {k: dataclasses.replace(c, seed=seed, **REDUCED_CONTROLLER) for k, c in CONTROLLER_SETTINGS.items()}
+    return train_tail("right", records, plant, EmulatorSettings(seed=seed, **REDUCED_EMULATOR), settings,
+                      decay_records=decay)
+
+
+def test_restarts_keep_the_training_with_the_smallest_validation_error(reduced_data):
+    """Restarts from seeds 3, 4, 5: the kept emulator is the single-seed training with the least free-run error."""
+    plant, records, decay = reduced_data
+    validation = records[1]
+    single = {seed: train_emulator(records, EmulatorSettings(seed=seed, **REDUCED_EMULATOR), decay_records=decay)
+              for seed in (3, 4, 5)}
+    errors = {seed: emulator_errors(fit.emulator, validation, free_run_starts_s=(1.0,), free_run_s=1.0)[1]
+              for seed, fit in single.items()}
+    assert len(set(errors.values())) == 3  # the seeds give different emulators
+    restarted = train_emulator(records, EmulatorSettings(seed=3, **{**REDUCED_EMULATOR, "restarts": 3}),
+                               decay_records=decay,
+                               validation_error=lambda e: emulator_errors(e, validation, free_run_starts_s=(1.0,),
+                                                                          free_run_s=1.0)[1])
+    best = min(errors, key=errors.get)
+    assert restarted.seed == best
+    assert restarted.emulator.theta.tobytes() == single[best].emulator.theta.tobytes()
+    assert [seed for seed, _, _ in restarted.restart_errors] == [3, 4, 5]
+    assert [error for _, _, error in restarted.restart_errors] == [errors[s] for s in (3, 4, 5)]
+
+
+def test_linear_start_finds_the_law_that_turns_a_linear_emulator_into_the_reference():
+    """Analytic case: for an emulator y(k) = a1 y(k-1) + a2 y(k-2) + b f(k) and the reference
+    r(k) = c1 r(k-1) + c2 r(k-2), the law f = ((c1 - a1) y(k-1) + (c2 - a2) y(k-2)) / b makes the closed
+    loop the reference exactly; the linear start (free-oscillation states, no L-BFGS) must find it."""
+    from tail_controllers.neuro_data import TailRecord
+    from tail_controllers.neuro_models import ReferenceModel
+    from tail_controllers.neuro_training import ControllerSettings, linear_initial_parameters, train_controller
+
+    rate, w_t, b = 1000.0, 2 * np.pi * 9.0 / 1000.0, 0.01
+    a1, a2 = 2 * np.cos(w_t), -1.0  # an undamped oscillator at 9 Hz
+    scaling = Scaling(100.0, 200.0)
+    emulator = Emulator(linear_initial_parameters(np.array([b, 0, 0, a1, a2, 0.0]), np.random.default_rng(0)),
+                        scaling)
+    np.testing.assert_allclose(emulator.input_gains(), [b, 0, 0, a1, a2], rtol=1e-6, atol=1e-12)
+    reference = ReferenceModel("oscillator", rate, 9.0, 0.707)
+    c1, c2 = reference.coefficients
+    record = TailRecord("right", rate, np.zeros(10), np.zeros(10))
+    fit = train_controller(emulator, [record], reference,
+                           ControllerSettings(initial_state_source="free_oscillation", linear_start=True,
+                                              iterations=0, effort_weight=0.0, initial_states=32, horizon_s=0.1))
+    y = np.array([[1e-3, 0.0], [0.0, 1e-3], [5e-4, -5e-4]])  # network units, inside the linear range of tanh
+    f = CONTROLLER_NETWORK(fit.controller.theta, y)[:, 0]
+    np.testing.assert_allclose(f, y @ np.array([c1 - a1, c2 - a2]) / b, rtol=2e-3)
+    assert fit.final_cost < 1e-6 * fit.reference.response(np.array(0.035), np.array(0.035), 1)[0] ** 2 + 1e-12
 
 
 def test_seeded_training_is_bit_for_bit_reproducible_and_survives_the_weight_file(reduced_data, tmp_path):

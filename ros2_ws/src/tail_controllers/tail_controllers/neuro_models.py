@@ -111,6 +111,10 @@ class Emulator:
         x = np.column_stack([np.asarray(f_v, float) / s.voltage_scale_v, np.asarray(y_ue, float) / s.strain_scale_ue])
         return EMULATOR_NETWORK(self.theta, x)[:, 0] * s.strain_scale_ue
 
+    def input_gains(self) -> np.ndarray:
+        """The small-signal model: dy(k)/d[f(k), f(k-1), f(k-2), y(k-1), y(k-2)] at rest, in network units (5,)."""
+        return EMULATOR_NETWORK.derivatives(self.theta, np.zeros((1, EMULATOR_NETWORK.n_inputs)))[2][0]
+
     def one_step(self, strain_ue: np.ndarray, voltage_v: np.ndarray) -> np.ndarray:
         """One-step predictions of a record's y(k), k = 3 .. n-1, from its measured strain (ue)."""
         y, v = np.asarray(strain_ue, float), np.asarray(voltage_v, float)

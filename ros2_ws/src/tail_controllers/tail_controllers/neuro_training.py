@@ -38,6 +38,29 @@ and actuator voltage (:mod:`tail_controllers.neuro_data`):
    README, Neural-network control). The least-squares fit is where the
    input's small effect is resolved best.
 
+   **Decay windows** (``decay_windows`` of ``decay_window_s`` from
+   ``decay_after_s`` on) come from small-amplitude records of the tail with
+   the shaker off (plucked to 3 ue, +/- 50 V random input): the 3.5 g
+   records show the tail only phase-locked to the shaker, and an emulator
+   trained on them alone had a small-signal model (its linearisation at
+   rest) far from the tail's -- the left one oscillated at 8.83 Hz where the
+   tail rings at 9.08 Hz -- so that the best linear law through it was twice
+   the gain the true plant needs and the oscillator reference's decay came
+   out 40 % too fast. With 16 decay windows the best linear law through
+   the emulators is 1.18-1.32 times the ideal velocity feedback over seeds
+   0-4, both tails (on the true plant a hand-set law at 1.24 times follows
+   the reference), at the price of a more seed-sensitive free run under
+   the 3.5 g validation input (9.7-13.4 % of the range over seeds 0-4,
+   against 8 % without); 8 windows left it erratic (1.25-15 times in four
+   trials).
+
+4. **Restarts**: ``restarts`` trainings from seeds ``seed``, ``seed + 1``,
+   ...; the one with the smallest free-run error on the validation record
+   is kept (the smallest training residual when there is none). The
+   selection uses the validation record, so its figure is optimistic: on
+   two held-out proportional-derivative runs (other noise and pluck) the
+   kept emulators' errors were within 0.4 % of the range of it (README).
+
 Why not the series-parallel (one-step) training alone: its one-step error is
 at the noise level (0.04 ue) but its free run drifts off in a second -- a
 one-step map fitted to a phase-locked oscillation is neutrally stable in
@@ -62,6 +85,19 @@ open loop). How much a trained network chatters depends on the local
 minimum: with the shipped emulators and free biases, 0.01 left the left
 zero-reference network in a 10 ue limit cycle at 196 V rms, 0.03 the right
 one at 166 V rms.
+
+**Free-oscillation initial states** (``initial_state_source``
+``free_oscillation``, the oscillator reference's setting): trajectories
+start from free oscillations of 0.5-3.5 ue (random phase, no previous
+command) instead of states of the 3.5 g records, with a 0.1 s horizon and
+the best linear law as the start (``linear_start``). A 0.707 decay of an
+amplitude A at 9 Hz needs about 4.7e3 A ue/s^2 from the PZT, which gives
+2e4 ue/s^2: only below about 4 ue can the tail follow the reference at all.
+From the records' 100-540 ue states the cost asks for the impossible and
+the trained networks were nearly bang-bang (188 V rms at rest, a 6.5 ue
+limit cycle on the right tail). From states inside the authority the
+network stays at the linear law (L-BFGS moves it by less than 1e-6 of the
+cost) and still suppresses the 3 g resonance (README).
 
 The network is **odd** by default (``odd``: its biases held at zero, so
 C(-y) = -C(y) and C(0) = 0): the plant is odd in the strain (its damping,
@@ -101,6 +137,7 @@ __all__ = [
     "emulator_errors",
     "InitialStates",
     "initial_states",
+    "free_oscillation_states",
     "closed_loop_cost",
     "closed_loop_response",
     "ControllerFit",
@@ -128,6 +165,12 @@ class EmulatorSettings:
     growth_fraction: float = param(0.97, description="growth windows end before the envelope exceeds this fraction",
                                    gt=0.0, le=1.0)
     iterations: int = param(25, description="Levenberg-Marquardt iterations", ge=0)
+    decay_windows: int = param(16, description="number of windows of the small-amplitude decay records", ge=0)
+    decay_window_s: float = param(0.2, description="length of a decay window", unit="s", gt=0.0)
+    decay_after_s: float = param(0.6, description="decay windows start this long into each decay record (after "
+                                 "the pluck)", unit="s", ge=0.0)
+    restarts: int = param(4, description="trainings from seeds seed, seed + 1, ...; the one with the smallest "
+                          "free-run validation error is kept", ge=1)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -151,9 +194,21 @@ class ControllerSettings:
     effort_weight: float = param(0.01, description="weight lambda of the command's mean square (scaled) in the cost",
                                  ge=0.0)
     odd: bool = param(True, description="odd network C(-y) = -C(y): its biases held at zero")
+    initial_state_source: str = param("records", description="where the closed-loop trajectories start: states of "
+                                      "the records, or free oscillations inside the actuator's authority",
+                                      choices=("records", "free_oscillation"))
+    free_oscillation_min_ue: float = param(0.5, description="smallest amplitude of a free-oscillation initial state",
+                                           unit="ue", gt=0.0)
+    free_oscillation_max_ue: float = param(3.5, description="largest amplitude of a free-oscillation initial state",
+                                           unit="ue", gt=0.0)
+    linear_start: bool = param(False, description="start from the best linear law on y(k-1), y(k-2) through the "
+                               "emulator (in hidden unit 1) instead of random weights")
 
     def __post_init__(self) -> None:
         validate(self)
+        if not self.free_oscillation_min_ue < self.free_oscillation_max_ue:
+            raise ConfigError(f"controller free_oscillation_min_ue = {self.free_oscillation_min_ue:g} must be below "
+                              f"free_oscillation_max_ue = {self.free_oscillation_max_ue:g}")
 
 
 # -- optimisation ------------------------------------------------------------------------------
@@ -292,29 +347,72 @@ def _free_run_residuals(theta_groups: list[tuple[np.ndarray, np.ndarray, int]]):
     return residuals
 
 
+def _decay_windows(records: Sequence[TailRecord], scaling: Scaling, settings: EmulatorSettings,
+                   rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, int]:
+    """Seeded windows of the small-amplitude decay records (module docstring), like :func:`_windows`."""
+    n = int(round(settings.decay_window_s * records[0].sample_rate_hz))
+    first = int(round(settings.decay_after_s * records[0].sample_rate_hz))
+    if any(r.n_samples - n - 3 <= first for r in records):
+        raise ConfigError(f"a decay record is too short for a {settings.decay_window_s:g} s window from "
+                          f"{settings.decay_after_s:g} s on; record longer or change the emulator settings")
+    ys, fs = [], []
+    for _ in range(settings.decay_windows):
+        r = records[int(rng.integers(len(records)))]
+        start = int(rng.integers(first, r.n_samples - n - 3))
+        ys.append(r.strain_ue[start:start + n + 3] / scaling.strain_scale_ue)
+        fs.append(r.voltage_v[start:start + n + 3] / scaling.voltage_scale_v)
+    return np.array(ys), np.array(fs), n
+
+
 @dataclasses.dataclass(frozen=True)
 class EmulatorFit:
-    """A trained emulator and how it got there."""
+    """A trained emulator and how it got there.
+
+    ``restart_errors``: (seed, final rms training residual, free-run
+    validation error or None) of every restart; ``seed`` the kept one's.
+    """
 
     emulator: Emulator
     linear_coefficients: np.ndarray
     history: tuple[float, ...]
     settings: EmulatorSettings
+    seed: int = 0
+    restart_errors: tuple[tuple[int, float, float | None], ...] = ()
 
 
 def train_emulator(records: Sequence[TailRecord], settings: EmulatorSettings,
-                   scaling: Scaling | None = None) -> EmulatorFit:
-    """Train one tail's emulator on its records (module docstring); ``scaling`` defaults to the data's."""
-    records = list(records)
-    _check_records(records)
+                   scaling: Scaling | None = None, decay_records: Sequence[TailRecord] = (),
+                   validation_error: Callable[[Emulator], float] | None = None) -> EmulatorFit:
+    """Train one tail's emulator on its records (module docstring); ``scaling`` defaults to the data's.
+
+    ``decay_records``: small-amplitude records of the same tail (no shaker,
+    plucked), which give ``settings.decay_windows`` windows of their own;
+    they take no part in the scaling, the linear start or the steady and
+    growth windows. ``settings.restarts`` trainings from consecutive seeds;
+    with ``validation_error`` (an emulator's error on validation data, e.g.
+    its free-run error from :func:`emulator_errors`) the one with the
+    smallest is kept, else the one with the smallest training residual.
+    """
+    records, decay_records = list(records), list(decay_records)
+    _check_records(records + decay_records)
     scaling = scaling or data_scaling(records)
-    rng = np.random.default_rng(settings.seed)
     coefficients = linear_model(records, scaling, settings.steady_after_s)
-    theta = linear_initial_parameters(coefficients, rng)
-    groups = _windows(records, scaling, settings, rng)
-    theta, history = levenberg_marquardt(_free_run_residuals(groups), theta, settings.iterations,
-                                         free=~_voltage_weights())
-    return EmulatorFit(Emulator(theta, scaling), coefficients, tuple(history), settings)
+    fits, summary = [], []
+    for seed in range(settings.seed, settings.seed + settings.restarts):
+        rng = np.random.default_rng(seed)
+        theta = linear_initial_parameters(coefficients, rng)
+        groups = _windows(records, scaling, settings, rng)
+        if decay_records and settings.decay_windows:
+            groups.append(_decay_windows(decay_records, scaling, settings, rng))
+        theta, history = levenberg_marquardt(_free_run_residuals(groups), theta, settings.iterations,
+                                             free=~_voltage_weights())
+        emulator = Emulator(theta, scaling)
+        error = float(validation_error(emulator)) if validation_error is not None else None
+        fits.append((emulator, history, seed))
+        summary.append((seed, float(history[-1]), error))
+    best = min(range(len(fits)), key=lambda i: summary[i][2] if validation_error is not None else summary[i][1])
+    emulator, history, seed = fits[best]
+    return EmulatorFit(emulator, coefficients, tuple(history), settings, seed, tuple(summary))
 
 
 def emulator_errors(emulator: Emulator, record: TailRecord, after_s: float = 1.0,
@@ -378,6 +476,52 @@ def initial_states(records: Sequence[TailRecord], scaling: Scaling, settings: Co
         weight.append((scaling.strain_scale_ue / amplitude) ** 2)
     return InitialStates(np.array(y) / scaling.strain_scale_ue, np.array(f) / scaling.voltage_scale_v,
                          np.array(weight))
+
+
+def free_oscillation_states(scaling: Scaling, natural_frequency_hz: float, sample_rate_hz: float,
+                            settings: ControllerSettings, rng: np.random.Generator) -> InitialStates:
+    """Seeded free-oscillation initial states (module docstring), each weighted 1/A^2.
+
+    y(k0-1) = A cos(phi), y(k0-2) = A cos(phi - w T), A uniform in
+    [free_oscillation_min_ue, free_oscillation_max_ue], phi uniform, the
+    previous commands zero (the law is switched on at k0).
+    """
+    n = settings.initial_states
+    w_t = 2.0 * math.pi * natural_frequency_hz / sample_rate_hz
+    amplitude = rng.uniform(settings.free_oscillation_min_ue, settings.free_oscillation_max_ue, n)
+    phase = rng.uniform(0.0, 2.0 * math.pi, n)
+    y = np.column_stack([amplitude * np.cos(phase), amplitude * np.cos(phase - w_t)]) / scaling.strain_scale_ue
+    return InitialStates(y, np.zeros((n, 2)), (scaling.strain_scale_ue / amplitude) ** 2)
+
+
+def _linear_start(cost: Callable[[np.ndarray], float], emulator: Emulator, reference: ReferenceModel,
+                  rng: np.random.Generator) -> np.ndarray:
+    """Controller weights that carry the best linear law ``f = p1 y(k-1) + p2 y(k-2)`` (network units).
+
+    The law sits in hidden unit 1 as the emulator's linear start does
+    (input weights eps p, output weight 1 / eps); the other units get seeded
+    input weights uniform in +/- 0.1 and zero output weights. The two gains
+    are found by Nelder-Mead on the closed-loop cost, started from the
+    velocity feedback on y(k-1) - y(k-2) that gives the emulator's
+    small-signal model (its voltage gain, the sum of its linearised
+    voltage weights) the reference's damping 2 zeta w.
+    """
+    w1, b1, w2, b2 = (np.zeros(shape) for shape in CONTROLLER_NETWORK.shapes)
+    w2[0, 0] = 1.0 / LINEAR_UNIT_EPS
+
+    def law(p):
+        w1[0] = LINEAR_UNIT_EPS * np.asarray(p)
+        return np.concatenate([w1.ravel(), b1, w2.ravel(), b2])
+
+    voltage_gain = float(np.sum(emulator.input_gains()[:3]))  # scaled strain per scaled voltage per sample
+    rate = reference.sample_rate_hz
+    c = 2.0 * reference.damping_ratio * 2.0 * math.pi * reference.natural_frequency_hz / (voltage_gain * rate)
+    best = optimize.minimize(lambda p: cost(law(p)), [-c, c], method="Nelder-Mead",
+                             options={"xatol": 1e-6 * c, "fatol": 1e-12})
+    theta = law(best.x)
+    n_inputs = CONTROLLER_NETWORK.n_hidden * CONTROLLER_NETWORK.n_inputs
+    theta[2:n_inputs] = rng.uniform(-0.1, 0.1, n_inputs - 2)
+    return theta
 
 
 def closed_loop_response(theta_c: np.ndarray, theta_e: np.ndarray, states: InitialStates,
@@ -465,20 +609,28 @@ def train_controller(emulator: Emulator, records: Iterable[TailRecord], referenc
                           f"{records[0].sample_rate_hz:g} Hz")
     rng = np.random.default_rng(settings.seed)
     scaling = emulator.scaling
-    period = int(round(records[0].sample_rate_hz / max(reference.natural_frequency_hz, 1.0)))
-    states = initial_states(records, scaling, settings, period, rng)
-    n_steps = int(round(settings.horizon_s * records[0].sample_rate_hz))
+    rate = records[0].sample_rate_hz
+    if settings.initial_state_source == "free_oscillation":
+        states = free_oscillation_states(scaling, reference.natural_frequency_hz, rate, settings, rng)
+    else:
+        period = int(round(rate / max(reference.natural_frequency_hz, 1.0)))
+        states = initial_states(records, scaling, settings, period, rng)
+    n_steps = int(round(settings.horizon_s * rate))
     target = reference.response(states.y[:, 0], states.y[:, 1], n_steps)
-    theta0 = CONTROLLER_NETWORK.initial_parameters(rng)
     theta_e = emulator.theta
+
+    def fun(theta):
+        return closed_loop_cost(theta, theta_e, states, target, settings.effort_weight)
+
+    if settings.linear_start:
+        theta0 = _linear_start(lambda th: fun(th)[0], emulator, reference, rng)
+    else:
+        theta0 = CONTROLLER_NETWORK.initial_parameters(rng)
     bounds = None
     if settings.odd:
         biases = _biases(CONTROLLER_NETWORK)
         theta0[biases] = 0.0
         bounds = [(0.0, 0.0) if b else (None, None) for b in biases]
-
-    def fun(theta):
-        return closed_loop_cost(theta, theta_e, states, target, settings.effort_weight)
 
     initial_cost = fun(theta0)[0]
     result = optimize.minimize(fun, theta0, jac=True, method="L-BFGS-B", bounds=bounds,

@@ -11,13 +11,18 @@ rig at 1 ms sampling (``sample_rate_hz`` 1000), the shaker at 3.5 g and
 left 5 ue, right -3 ue, left 10 ue -- so that the records hold both growth
 and steady state], both tails driven by :class:`~tail_controllers.neuro_data.UniformRandomInput`
 of +/- 200 V (the safety layer's default limit) with seeds 10 (s + j) + i
-(run j, tail i, ``--seed`` s, default 0), measurement-noise seed s + j + 1.
-Then per tail: the emulator
-(:func:`~tail_controllers.neuro_training.train_emulator`), and a
-neurocontroller for each reference model -- ``zero`` and ``oscillator``
-(damping ratio 0.707 at the tail's natural frequency) -- through the frozen
-emulator (:func:`~tail_controllers.neuro_training.train_controller`). The
-emulator is validated on a 16 s proportional-derivative run (ch. 4.5;
+(run j, tail i, ``--seed`` s, default 0), measurement-noise seed s + j + 1;
+[and per tail a decay run: the shaker off, the tail plucked to 3 ue, +/- 50 V
+random input on both tails, data seed s + 100 + j]. Then per tail: the
+emulator (:func:`~tail_controllers.neuro_training.train_emulator`: the
+training runs, decay windows from the tail's decay run, 4 restarts kept by
+the validation error), and a neurocontroller for each reference model --
+``zero`` and ``oscillator`` (damping ratio 0.707 at the tail's natural
+frequency) -- through the frozen emulator
+(:func:`~tail_controllers.neuro_training.train_controller`, settings
+:data:`CONTROLLER_SETTINGS`: the zero reference from states of the records,
+the oscillator reference from free oscillations inside the PZT's authority).
+The emulator is validated on a 16 s proportional-derivative run (ch. 4.5;
 kp 0.1 V/ue, kd 0.002 V s/ue) and the figures are kept in the file's
 training metadata.
 
@@ -41,11 +46,22 @@ from .neuro_models import REFERENCE_KINDS, ReferenceModel
 from .neuro_training import ControllerSettings, EmulatorSettings, emulator_errors, train_controller, train_emulator
 from .neural_weights import NeuralWeights, save_weights
 
-__all__ = ["TRAINING_PLUCKS", "training_rig", "training_runs", "validation_run", "reference_model", "train_tail",
-           "main"]
+__all__ = ["TRAINING_PLUCKS", "DECAY_PLUCKS", "CONTROLLER_SETTINGS", "training_rig", "training_runs", "decay_runs",
+           "validation_run", "reference_model", "train_tail", "main"]
 
 #: (tail, strain ue) plucked at 0.5 s in each training run.
 TRAINING_PLUCKS = (("right", 5.0), ("left", 5.0), ("right", -3.0), ("left", 10.0))
+#: Decay runs (no shaker): (tail, strain ue) plucked at 0.5 s, one run per tail, and their random input (V).
+DECAY_PLUCKS = (("right", 3.0), ("left", 3.0))
+DECAY_INPUT_V = 50.0
+#: Seed offset of the decay runs' data seeds (training runs use seed .. seed + 3).
+DECAY_SEED_OFFSET = 100
+#: How each reference's neurocontroller is trained (module docstring); the seed is set from ``--seed``.
+CONTROLLER_SETTINGS = {
+    "zero": ControllerSettings(),
+    "oscillator": ControllerSettings(initial_state_source="free_oscillation", horizon_s=0.1, initial_states=128,
+                                     linear_start=True),
+}
 #: Sample rate of the training data and of the networks (the dissertation's 1 ms), Hz.
 TRAINING_SAMPLE_RATE_HZ = 1000.0
 #: Damping ratio of the oscillator reference (ch. 4.6).
@@ -70,6 +86,12 @@ def training_runs(plant: PlantParameters, rig: RigConfig, amplitude_g: float, fr
             for j, (tail, strain) in enumerate(plucks)]
 
 
+def decay_runs(plant: PlantParameters, rig: RigConfig, duration_s: float, seed: int):
+    """The small-amplitude decay runs (module docstring): no shaker, +/- 50 V random input, one 3 ue pluck each."""
+    return training_runs(plant, rig, 0.0, 18.0, duration_s, DECAY_INPUT_V, seed + DECAY_SEED_OFFSET,
+                         plucks=DECAY_PLUCKS)
+
+
 def validation_run(plant: PlantParameters, rig: RigConfig, amplitude_g: float, frequency_hz: float,
                    voltage_limit_v: float):
     """The proportional-derivative validation run (ch. 4.5) on both tails."""
@@ -88,15 +110,25 @@ def reference_model(kind: str, plant: PlantParameters, tail: str, sample_rate_hz
 
 
 def train_tail(tail: str, records, plant: PlantParameters, emulator_settings: EmulatorSettings,
-               controller_settings: ControllerSettings, kinds=REFERENCE_KINDS, validation=None,
-               training: dict | None = None) -> NeuralWeights:
-    """One tail's emulator and neurocontrollers from its records; ``validation``: a record to score the emulator on."""
-    records = list(records)
+               controller_settings: ControllerSettings | dict, kinds=REFERENCE_KINDS, validation=None,
+               training: dict | None = None, decay_records=()) -> NeuralWeights:
+    """One tail's emulator and neurocontrollers from its records.
+
+    ``validation``: the record the emulator is scored on (and its restarts
+    chosen by); ``decay_records``: the tail's small-amplitude records;
+    ``controller_settings``: one for every reference or a mapping by kind.
+    """
+    records, decay_records = list(records), list(decay_records)
     rate = records[0].sample_rate_hz
-    emulator_fit = train_emulator(records, emulator_settings)
+    select_by = None if validation is None else (lambda emulator: emulator_errors(emulator, validation)[1])
+    emulator_fit = train_emulator(records, emulator_settings, decay_records=decay_records, validation_error=select_by)
     info = dict(training or {})
     info["emulator"] = {"settings": to_mapping(emulator_settings), "rms_history": list(emulator_fit.history),
-                        "records": [r.description for r in records]}
+                        "records": [r.description for r in records],
+                        "decay_records": [r.description for r in decay_records],
+                        "seed": emulator_fit.seed,
+                        "restarts": [{"seed": seed, "final_rms": rms, "validation_free_run_error": error}
+                                     for seed, rms, error in emulator_fit.restart_errors]}
     if validation is not None:
         one_step, free_run = emulator_errors(emulator_fit.emulator, validation)
         info["emulator"]["validation"] = {"record": validation.description,
@@ -105,9 +137,10 @@ def train_tail(tail: str, records, plant: PlantParameters, emulator_settings: Em
     controllers, references, controller_training = {}, {}, {}
     for kind in kinds:
         reference = reference_model(kind, plant, tail, rate)
-        fit = train_controller(emulator_fit.emulator, records, reference, controller_settings)
+        settings = controller_settings[kind] if isinstance(controller_settings, dict) else controller_settings
+        fit = train_controller(emulator_fit.emulator, records, reference, settings)
         controllers[kind], references[kind] = fit.controller, reference
-        controller_training[kind] = {"settings": to_mapping(controller_settings), "initial_cost": fit.initial_cost,
+        controller_training[kind] = {"settings": to_mapping(settings), "initial_cost": fit.initial_cost,
                                      "final_cost": fit.final_cost, "iterations": fit.iterations}
     return NeuralWeights(tail, rate, emulator_fit.emulator, controllers, references, info, controller_training)
 
@@ -137,19 +170,27 @@ def main(argv=None) -> None:
         started = time.monotonic()
         runs = training_runs(plant, rig, args.amplitude_g, args.frequency_hz, args.duration_s, args.voltage_v,
                              args.seed)
+        decays = decay_runs(plant, rig, args.duration_s, args.seed)
         validation = validation_run(plant, rig, args.amplitude_g, args.frequency_hz, args.voltage_v)
         training = {"command": "train_neurocontroller " + " ".join(sys.argv[1:] if argv is None else argv),
                     "data": {"amplitude_g": args.amplitude_g, "frequency_hz": args.frequency_hz,
                              "duration_s": args.duration_s, "random_input_v": args.voltage_v, "seed": args.seed,
-                             "plucks": [list(p) for p in TRAINING_PLUCKS], "sample_rate_hz": rig.sample_rate_hz}}
+                             "plucks": [list(p) for p in TRAINING_PLUCKS], "sample_rate_hz": rig.sample_rate_hz,
+                             "decay_runs": {"amplitude_g": 0.0, "random_input_v": DECAY_INPUT_V,
+                                            "plucks": [list(p) for p in DECAY_PLUCKS],
+                                            "seed": args.seed + DECAY_SEED_OFFSET}}}
         weights = {}
         for tail in args.tails:
             records = [records_from_run(r, f"run {j}: {args.amplitude_g:g} g, {args.frequency_hz:g} Hz, uniform "
                                            f"random +/- {args.voltage_v:g} V", (tail,))[tail]
                        for j, r in enumerate(runs)]
             check = records_from_run(validation, "proportional-derivative validation run", (tail,))[tail]
+            decay = [records_from_run(r, f"decay run {j}: 0 g, uniform random +/- {DECAY_INPUT_V:g} V, {pt} tail "
+                                         f"plucked {a:g} ue", (tail,))[tail]
+                     for j, (r, (pt, a)) in enumerate(zip(decays, DECAY_PLUCKS)) if pt == tail]
             weights[tail] = train_tail(tail, records, plant, EmulatorSettings(seed=args.seed),
-                                       ControllerSettings(seed=args.seed), validation=check, training=training)
+                                       {k: dataclasses.replace(c, seed=args.seed) for k, c in CONTROLLER_SETTINGS.items()},
+                                       validation=check, training=training, decay_records=decay)
             v = weights[tail].training["emulator"]["validation"]
             print(f"{tail}: emulator one-step error {100 * v['one_step_error_fraction_of_range']:.2f} %, free run "
                   f"{100 * v['free_run_2s_error_fraction_of_range']:.1f} % of the strain range; "
