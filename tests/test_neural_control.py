@@ -99,7 +99,7 @@ def test_oscillator_reference_decay_follows_the_reference_envelope_on_the_true_p
         assert decay.residual_ue < 0.5, (tail, decay.residual_ue)
 
 
-def test_the_reference_decay_measure_passes_an_ideal_law_and_fails_a_weak_one():
+def test_the_reference_decay_measure_is_exact_for_the_oscillator_and_rejects_an_uncontrolled_tail():
     """The measure itself, on the oscillator's own free response and on a tail with the law off."""
     from scipy.integrate import solve_ivp
 

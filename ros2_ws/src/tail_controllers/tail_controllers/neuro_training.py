@@ -43,10 +43,10 @@ and actuator voltage (:mod:`tail_controllers.neuro_data`):
    the shaker off (plucked to 3 ue, +/- 50 V random input): the 3.5 g
    records show the tail only phase-locked to the shaker, and an emulator
    trained on them alone had a small-signal model (its linearisation at
-   rest) far from the tail's -- the left one oscillated at 8.83 Hz where the
-   tail rings at 9.08 Hz -- so that the best linear law through it was twice
-   the gain the true plant needs and the oscillator reference's decay came
-   out 40 % too fast. With 16 decay windows the best linear law through
+   rest) far from the tail's -- the left one rang at 8.83 Hz, the left-
+   dominant coupled mode is at 9.09 Hz -- and the best linear law through it
+   was twice the gain the true plant needs (the oscillator reference's decay
+   came out 40 % too fast). With 16 decay windows the best linear law through
    the emulators is 1.18-1.32 times the ideal velocity feedback over seeds
    0-4, both tails (on the true plant a hand-set law at 1.24 times follows
    the reference), at the price of a more seed-sensitive free run under
@@ -96,8 +96,8 @@ amplitude A at 9 Hz needs about 4.7e3 A ue/s^2 from the PZT, which gives
 From the records' 100-540 ue states the cost asks for the impossible and
 the trained networks were nearly bang-bang (188 V rms at rest, a 6.5 ue
 limit cycle on the right tail). From states inside the authority the
-network stays at the linear law (L-BFGS moves it by less than 1e-6 of the
-cost) and still suppresses the 3 g resonance (README).
+network stays at the linear law (L-BFGS stops after one iteration, the
+cost unchanged to 1e-12) and still suppresses the 3 g resonance (README).
 
 The network is **odd** by default (``odd``: its biases held at zero, so
 C(-y) = -C(y) and C(0) = 0): the plant is odd in the strain (its damping,
