@@ -322,14 +322,19 @@ def _windows(records: Sequence[TailRecord], scaling: Scaling, settings: Emulator
         if not spans:
             raise ConfigError(f"no record has room for a {kind} window of {length_s:g} s; record longer or change "
                               "the emulator settings")
-        ys, fs = [], []
+        starts = []
         for _ in range(count):
             r, first, last = spans[int(rng.integers(len(spans)))]
-            start = int(rng.integers(first, last + 1))
-            ys.append(r.strain_ue[start:start + n + 3] / scaling.strain_scale_ue)
-            fs.append(r.voltage_v[start:start + n + 3] / scaling.voltage_scale_v)
-        groups.append((np.array(ys), np.array(fs), n))
+            starts.append((r, int(rng.integers(first, last + 1))))
+        groups.append(_cut(starts, n, scaling))
     return groups
+
+
+def _cut(starts: Sequence[tuple[TailRecord, int]], n: int, scaling: Scaling) -> tuple[np.ndarray, np.ndarray, int]:
+    """Windows of n + 3 samples from (record, start) pairs: (y, f) in network units and n."""
+    ys = [r.strain_ue[start:start + n + 3] / scaling.strain_scale_ue for r, start in starts]
+    fs = [r.voltage_v[start:start + n + 3] / scaling.voltage_scale_v for r, start in starts]
+    return np.array(ys), np.array(fs), n
 
 
 def _free_run_residuals(theta_groups: list[tuple[np.ndarray, np.ndarray, int]]):
@@ -355,13 +360,11 @@ def _decay_windows(records: Sequence[TailRecord], scaling: Scaling, settings: Em
     if any(r.n_samples - n - 3 <= first for r in records):
         raise ConfigError(f"a decay record is too short for a {settings.decay_window_s:g} s window from "
                           f"{settings.decay_after_s:g} s on; record longer or change the emulator settings")
-    ys, fs = [], []
+    starts = []
     for _ in range(settings.decay_windows):
         r = records[int(rng.integers(len(records)))]
-        start = int(rng.integers(first, r.n_samples - n - 3))
-        ys.append(r.strain_ue[start:start + n + 3] / scaling.strain_scale_ue)
-        fs.append(r.voltage_v[start:start + n + 3] / scaling.voltage_scale_v)
-    return np.array(ys), np.array(fs), n
+        starts.append((r, int(rng.integers(first, r.n_samples - n - 3))))
+    return _cut(starts, n, scaling)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -5,8 +5,9 @@ Protocol (ROS-free, on the true plant through :func:`tail_plant_sim.simulation.s
 1. The rig runs with the shaker at ``amplitude_g`` (18 Hz) or off; the
    right tail is plucked to ``pluck_ue`` at 1.0 s, the left at 2.0 s.
 2. Each tail's controller core runs its law from the start with its output
-   off, and is switched on ``switch_on_delay_s`` (0.1 s) after its pluck with
-   no ramp (``transfer_time_s`` 0). Why not from the pluck: a pluck is a step
+   off, and a controller event of the program switches it on
+   ``switch_on_delay_s`` (0.1 s) after its pluck (the caller's cores have no
+   ramp: ``transfer_time_s`` 0). Why not from the pluck: a pluck is a step
    in the measured strain, so any law on y(k-1) - y(k-2) answers it with a
    full-scale command for a few ms (even an ideal velocity law falls 60-70 %
    below the reference at 20 ms that way); 0.1 s later the tail oscillates
@@ -32,31 +33,15 @@ import math
 from typing import Callable, Mapping
 
 import numpy as np
-from tail_plant_sim.excitation import PluckEvent, sine_program
+from tail_plant_sim.excitation import ControllerEvent, PluckEvent, sine_program
 from tail_plant_sim.parameters import TAILS, PlantParameters
 from tail_plant_sim.rig import RigConfig
 from tail_plant_sim.simulation import simulate
 
-__all__ = ["SwitchedOn", "oscillator_free_response", "running_max", "DecayComparison", "reference_decay"]
+__all__ = ["oscillator_free_response", "running_max", "DecayComparison", "reference_decay"]
 
 #: Program times of the plucks (s), right then left.
 PLUCK_AT_S = {"right": 1.0, "left": 2.0}
-
-
-class SwitchedOn:
-    """A controller core whose output is enabled at ``at_s`` (its law runs, output off, until then)."""
-
-    def __init__(self, core, at_s: float):
-        self.core, self.at_ns, self.on = core, int(round(at_s * 1e9)), False
-
-    def push_segment(self, segment) -> None:
-        self.core.push_segment(segment)
-
-    def step(self, t_ns: int, strain_ue: float) -> float:
-        if not self.on and t_ns >= self.at_ns:
-            self.core.set_enabled(True)
-            self.on = True
-        return self.core.step(t_ns, strain_ue)
 
 
 def oscillator_free_response(strain_ue: float, rate_ue_per_s: float, natural_frequency_hz: float,
@@ -103,12 +88,12 @@ def reference_decay(plant: PlantParameters, rig: RigConfig, make_cores: Callable
                     switch_on_delay_s: float = 0.1, t_ms=(0, 10, 20, 30, 40, 50),
                     floor_ue: float = 0.5) -> dict[str, DecayComparison]:
     """Run the protocol (module docstring) with the cores ``make_cores()`` returns (output off, no ramp)."""
-    plucks = tuple(PluckEvent(PLUCK_AT_S[t], t, pluck_ue) for t in TAILS)
     switch_on = {t: PLUCK_AT_S[t] + switch_on_delay_s for t in TAILS}
-    cores = make_cores()
-    controllers = {t: SwitchedOn(cores[t], switch_on[t]) for t in TAILS}
+    events = (tuple(PluckEvent(PLUCK_AT_S[t], t, pluck_ue) for t in TAILS)
+              + tuple(ControllerEvent(switch_on[t], t, enabled=True) for t in TAILS))
+    program = dataclasses.replace(sine_program(amplitude_g, 18.0), events=events)
     duration = max(switch_on.values()) + 0.3
-    result = simulate(plant, rig, sine_program(amplitude_g, 18.0, plucks=plucks), duration, controllers)
+    result = simulate(plant, rig, program, duration, dict(make_cores()))
     if result.fault is not None:
         raise RuntimeError(f"reference-decay run faulted: {result.fault}")
     rate = rig.sample_rate_hz
