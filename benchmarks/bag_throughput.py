@@ -39,11 +39,13 @@ PERIOD_NS = 500_000
 
 
 def _graph(rig_seconds: float, domain: int, extra=(), subscribers: int = 1):
-    from tail_identification.graph import InProcessGraph
+    from tail_bringup.graph import InProcessGraph
+    from tail_bringup.graph_spec import GraphSpec
 
     plant = {"duration_s": rig_seconds, "min_strain_subscribers": subscribers}
     generator = {"amplitude_g": 3.0, "frequency_hz": 18.0, "pluck_tail": "right"}
-    return InProcessGraph(plant, generator, {"right": {}, "left": {}}, extra=extra, domain_id=domain)
+    return InProcessGraph(GraphSpec.from_parameters(plant, generator, {"right": {}, "left": {}}), extra=extra,
+                          domain_id=domain)
 
 
 def _loop_rate(g) -> float:
@@ -55,7 +57,8 @@ def _loop_rate(g) -> float:
 def _complete(bag, samples: int) -> bool:
     """True if the bag holds every sample instant of every rig channel (no drop anywhere)."""
     import numpy as np
-    from tail_identification.bag_reader import read_bag
+
+    from tail_bags.reader import read_bag
 
     data = read_bag(bag)
     return (data.info.recording["dropped"] == 0 and len(data.t_ns) == samples
@@ -70,7 +73,8 @@ def loop(rig_seconds: float, domain: int) -> dict:
 
 def recorder_in_process(rig_seconds: float, domain: int, bag: str) -> dict:
     from rclpy.parameter import Parameter
-    from tail_identification.bag_recorder import BagRecorderNode, spin_until_quiet
+
+    from tail_bags.recorder import BagRecorderNode, spin_until_quiet
 
     recorder = lambda c: BagRecorderNode(context=c, parameter_overrides=[Parameter("output", value=bag)])  # noqa
     with _graph(rig_seconds, domain, (recorder,), subscribers=2) as g:
@@ -86,9 +90,10 @@ def recorder_in_process(rig_seconds: float, domain: int, bag: str) -> dict:
 def recorder_process(rig_seconds: float, domain: int, bag: str) -> dict:
     import rclpy
     from rclpy.node import Node
-    from tail_identification.bag_reader import bag_info
-    from tail_identification.recorded_run import start_recorder_process, wait_for_recorder
-    from tail_plant_sim.ros_io import make_executor
+
+    from tail_bags.reader import bag_info
+    from tail_bringup.recorded_run import start_recorder_process, wait_for_recorder
+    from tail_common.ros.node_main import make_executor
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     proc = start_recorder_process({"output": bag}, env)
@@ -123,8 +128,9 @@ def recorder_process(rig_seconds: float, domain: int, bag: str) -> dict:
 def writers(bag: str, scratch: str) -> dict:
     """rosbags' raw writer loop and our writer on the recorded messages, messages/s."""
     from rosbags.rosbag2 import StoragePlugin, Writer
-    from tail_identification.bag_reader import bag_info, iter_messages
-    from tail_identification.bag_writer import BagWriter, typestore
+
+    from tail_bags.reader import bag_info, iter_messages
+    from tail_bags.writer import BagWriter, typestore
 
     info = bag_info(bag)
     messages = list(iter_messages(info))
@@ -150,8 +156,9 @@ def writers(bag: str, scratch: str) -> dict:
 def readers(bag: str) -> dict:
     """rosbags' raw reader loop and read_bag, in rig samples (aligned instants) per second."""
     from rosbags.rosbag2 import Reader
-    from tail_identification.bag_reader import read_bag
-    from tail_identification.bag_writer import typestore
+
+    from tail_bags.reader import read_bag
+    from tail_bags.writer import typestore
 
     store = typestore()
     t0 = time.perf_counter()

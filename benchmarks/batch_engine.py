@@ -2,7 +2,7 @@
 
 Integrates ``--trajectories`` initial conditions (default 1000) of the full two-tail ODE
 (parametric resonance, 3 g at 18 Hz; initial strains up to 40 % of each tail's well edge) for
-``--seconds`` of simulated time with ``tail_plant_sim.integrator.integrate`` (fixed-step RK4 at
+``--seconds`` of simulated time with ``tail_model.integrator.integrate`` (fixed-step RK4 at
 the rig's 0.5 ms, all trajectories as one batch), and the same ODE with ``solve_ivp(DOP853)``
 one trajectory at a time on a sample of them.
 
@@ -26,9 +26,10 @@ import time
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from tail_plant_sim.integrator import integrate
-from tail_plant_sim.model import ModelCoefficients, derivatives
-from tail_plant_sim.parameters import load_plant_parameters
+
+from tail_common.parameters import load_plant_parameters
+from tail_model.integrator import integrate
+from tail_model.model import ModelCoefficients, derivatives
 
 STEP_S = 0.0005
 F_G, FREQ_HZ = 3.0, 18.0

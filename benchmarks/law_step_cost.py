@@ -18,10 +18,10 @@ import math
 import statistics
 import time
 
+from tail_common.parameters import load_plant_parameters
 from tail_controllers.core import make_controllers
 from tail_controllers.settings import LAW_NAMES
-from tail_plant_sim.parameters import load_plant_parameters
-from tail_plant_sim.rig import RigConfig
+from tail_model.rig import RigConfig
 
 LAWS = tuple(law for law in LAW_NAMES if law != "neural")
 

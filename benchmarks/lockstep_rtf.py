@@ -39,7 +39,9 @@ def _pong() -> None:
     import rclpy
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
-    from tail_plant_sim.ros_io import LOCKSTEP_QOS, make_executor, spin_until_shutdown
+
+    from tail_common.ros.node_main import make_executor, spin_until_shutdown
+    from tail_common.ros.qos import LOCKSTEP_QOS
 
     rclpy.init()
     node = Node("bench_pong")
@@ -62,7 +64,9 @@ def ping_pong(round_trips: int, domain: int) -> float:
     import rclpy
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
-    from tail_plant_sim.ros_io import LOCKSTEP_QOS, make_executor
+
+    from tail_common.ros.node_main import make_executor
+    from tail_common.ros.qos import LOCKSTEP_QOS
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     pong = subprocess.Popen([sys.executable, __file__, "--role", "pong"], env=env, start_new_session=True)
@@ -113,11 +117,12 @@ def ping_pong(round_trips: int, domain: int) -> float:
 
 def in_process(rig_seconds: float, domain: int) -> float:
     """Lockstep steps per second with every node in one executor."""
-    from tail_identification.graph import InProcessGraph
+    from tail_bringup.graph import InProcessGraph
+    from tail_bringup.graph_spec import GraphSpec
 
     plant = {"duration_s": rig_seconds}
     generator = {"amplitude_g": 3.0, "frequency_hz": 18.0}
-    with InProcessGraph(plant, generator, {"right": {}, "left": {}}, domain_id=domain) as g:
+    with InProcessGraph(GraphSpec.from_parameters(plant, generator, {"right": {}, "left": {}}), domain_id=domain) as g:
         if not g.spin_until(lambda: g.plant.done, timeout_s=600):
             raise RuntimeError("in-process run did not finish")
         return g.plant.rig.k / (g.plant._finished_wall - g.plant._started_wall)
@@ -132,8 +137,10 @@ def processes(rig_seconds: float, domain: int, controllers: dict | None = None) 
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node
-    from tail_identification.graph import ProcessGraph
-    from tail_plant_sim.ros_io import make_executor
+
+    from tail_bringup.graph import ProcessGraph
+    from tail_bringup.graph_spec import GraphSpec
+    from tail_common.ros.node_main import make_executor
 
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
@@ -154,7 +161,8 @@ def processes(rig_seconds: float, domain: int, controllers: dict | None = None) 
     generator = {"amplitude_g": 3.0, "frequency_hz": 18.0}
     logs = tempfile.mkdtemp(prefix="lockstep_rtf_")
     try:
-        with ProcessGraph(plant, generator, controllers or {"right": {}, "left": {}}, env=env, log_dir=logs) as g:
+        spec = GraphSpec.from_parameters(plant, generator, controllers or {"right": {}, "left": {}})
+        with ProcessGraph(spec, env=env, log_dir=logs) as g:
             deadline = time.monotonic() + 600
             while not final and time.monotonic() < deadline and g.processes["plant_simulator"].poll() is None:
                 ex.spin_once(timeout_sec=0.05)

@@ -19,9 +19,9 @@ import argparse
 import statistics
 import time
 
-from tail_identification.census import SimulationSettings, sweep
-from tail_identification.response_curves import load_presets, run_curves
-from tail_plant_sim.parameters import load_plant_parameters
+from tail_analysis.census import SimulationSettings, sweep
+from tail_analysis.response_curves import load_presets, run_curves
+from tail_common.parameters import load_plant_parameters
 
 
 def main() -> None:

@@ -17,9 +17,10 @@ import math
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from tail_plant_sim.integrator import integrate, stiffest_frequency_rad_s
-from tail_plant_sim.model import ModelCoefficients, derivatives
-from tail_plant_sim.parameters import load_plant_parameters
+
+from tail_common.parameters import load_plant_parameters
+from tail_model.integrator import integrate, stiffest_frequency_rad_s
+from tail_model.model import ModelCoefficients, derivatives
 
 F_G, F_HZ, DURATION_S = 3.0, 18.0, 8.0
 STEPS_S = (0.002, 0.001, 0.0005, 0.00025, 0.000125)

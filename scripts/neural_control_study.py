@@ -6,30 +6,28 @@ Prints the emulators' validation figures (kept in the weight files) and on
 two held-out PD runs, the 3 g suppression for both references, the ch. 4.7
 generalization case, the networks at rest and the zero reference's pluck
 decay (0 g), and the oscillator reference's decay after switch-on against
-the reference envelope (``tail_controllers.reference_decay``) at 3 g and 0 g.
+the reference envelope (``tail_analysis.neural_training.reference_decay``) at 3 g and 0 g.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import pathlib
-import sys
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-for pkg in ("tail_plant_sim", "tail_controllers"):
-    sys.path.insert(0, str(ROOT / "ros2_ws" / "src" / pkg))
+import numpy as np
 
-import numpy as np  # noqa: E402
-from tail_controllers.core import make_controllers  # noqa: E402
-from tail_controllers.neural_weights import load_weights, shipped_weights_path  # noqa: E402
-from tail_controllers.neuro_data import ProportionalDerivativeInput, records_from_run, simulated_run  # noqa: E402
-from tail_controllers.neuro_training import emulator_errors  # noqa: E402
-from tail_controllers.reference_decay import reference_decay  # noqa: E402
-from tail_controllers.train_neurocontroller import (VALIDATION_DURATION_S, VALIDATION_PD,  # noqa: E402
-                                                    training_rig)
-from tail_plant_sim.excitation import PluckEvent, sine_program  # noqa: E402
-from tail_plant_sim.parameters import TAILS, load_plant_parameters  # noqa: E402
-from tail_plant_sim.simulation import simulate  # noqa: E402
+from tail_analysis.neural_training.data import (
+    ProportionalDerivativeInput,
+    records_from_run,
+    simulated_run,
+)
+from tail_analysis.neural_training.reference_decay import reference_decay
+from tail_analysis.neural_training.train_neurocontroller import VALIDATION_DURATION_S, VALIDATION_PD, training_rig
+from tail_analysis.neural_training.training import emulator_errors
+from tail_common.parameters import TAILS, load_plant_parameters
+from tail_controllers.core import make_controllers
+from tail_controllers.neural_weights import load_weights, shipped_weights_path
+from tail_excitation.programs import PluckEvent, sine_program
+from tail_model.simulation import simulate
 
 
 def main() -> None:
@@ -81,7 +79,7 @@ def main() -> None:
                 y = r.strain_ue[k0:k0 + 200, i]
                 print(f"    {tail}: " + ", ".join(f"{float(np.abs(y[k:]).max()):.2f}" for k in (0, 20, 40)))
 
-    print("oscillator reference, switched on 0.1 s after a pluck (tail_controllers.reference_decay): true-strain "
+    print("oscillator reference, switched on 0.1 s after a pluck (tail_analysis.neural_training.reference_decay): true-strain "
           "envelope vs the reference's from the same state at 0, 10, ... 50 ms")
     for amplitude_g in (3.0, 0.0):
         for pluck_ue in (2.0, 3.0):

@@ -1,7 +1,7 @@
 """Print (or check) the README's node reference: every node's topics and parameters, with units.
 
 The parameter tables are generated from the configuration dataclasses the
-nodes declare, so they cannot drift from the code; tests/test_docs.py fails
+nodes declare, so they cannot drift from the code; tail_bringup/test/test_docs.py fails
 if README.md's section between the markers differs from this output.
 
 Usage: python scripts/node_reference.py            # print the markdown
@@ -21,7 +21,7 @@ END = "<!-- node-reference:end -->"
 
 
 def _rows(cls, prefix: str = "", instance=None) -> list[str]:
-    from tail_plant_sim.config import describe_range
+    from tail_common.config import describe_range
 
     rows = []
     hints = typing.get_type_hints(cls)
@@ -51,13 +51,13 @@ def _table(title: str, rows: list[str]) -> str:
 
 
 def reference() -> str:
+    from tail_common.parameters import PlantParameters, load_plant_parameters
     from tail_controllers.settings import ControllerSettings, ControllerSetup, default_settings, default_setup
-    from tail_plant_sim.excitation_node import GeneratorSettings
-    from tail_plant_sim.parameters import PlantParameters, load_plant_parameters
-    from tail_plant_sim.plant_node import PlantNodeSettings
-    from tail_plant_sim.rig import RigConfig, load_rig_config
+    from tail_excitation.generator_settings import GeneratorSettings
+    from tail_model.rig import RigConfig, load_rig_config
+    from tail_plant_sim.settings import PlantNodeSettings
 
-    plant, rig = load_plant_parameters(), load_rig_config()
+    plant = load_plant_parameters()
 
     parts = [
         "#### plant_simulator (`tail_plant_sim`)",
@@ -67,6 +67,8 @@ def reference() -> str:
         "| pub | `/right_tail/strain`, `/left_tail/strain` | `sensor_msgs/JointState` | `position[0]` measured "
         "strain (ue), `effort[0]` measured excitation force on the tail (ue/s^2); stamp = sample time t_k |",
         "| pub | `/base/accel` | `geometry_msgs/AccelStamped` | `accel.linear.z` base acceleration (m/s^2) |",
+        "| pub | `/rig/description` | `std_msgs/String` | JSON rig description (latched): session id, sample rate, "
+        "acquisition filter, strain full scale, clamped tail, shaker limit -- the rig's facts every node takes |",
         "| pub | `/clock` | `rosgraph_msgs/Clock` | rig time (every `clock_period_samples`, and whenever the plant "
         "waits for a segment) |",
         "| pub | `/diagnostics` | `diagnostic_msgs/DiagnosticArray` | state, steps/s, real-time factor, timeouts, "
@@ -78,17 +80,19 @@ def reference() -> str:
         _table("Node parameters:", _rows(PlantNodeSettings) + [
             "| `model_file` | `''` | - | path | plant parameter file loaded strictly; empty = the shipped "
             "`config/plant_params.yaml` |",
-            "| `rig_file` | `''` | - | path | rig file loaded strictly; empty = the shipped `config/rig.yaml` |"]),
+            "| `rig_file` | `''` | - | path | rig file loaded strictly; empty = tail_model's shipped `config/rig.yaml` |",
+            "| `session_id` | `''` | - | text | names this run of the rig in its description; empty = a random one |"]),
         _table("Model parameters (`model.*`, defaults from the model file):",
                _rows(PlantParameters, "model.", load_plant_parameters())),
         _table("Rig parameters (`rig.*`, defaults from the rig file):", _rows(RigConfig, "rig.", load_rig_config())),
-        "#### excitation_generator (`tail_plant_sim`)",
+        "#### excitation_generator (`tail_excitation`)",
         "",
         "| direction | topic | type | content |",
         "|---|---|---|---|",
         "| pub | `/excitation/segments` | `std_msgs/String` | JSON segments, `lookahead_s` ahead of rig time "
         "(transient local) |",
         "| pub | `/excitation/progress` | `std_msgs/String` | JSON: step index/count, label, stage, time left |",
+        "| pub | `/excitation/program` | `std_msgs/String` | JSON: the program it runs (latched; the bag's metadata) |",
         "| sub | `/clock` | `rosgraph_msgs/Clock` | rig time |",
         "",
         _table("Parameters:", _rows(GeneratorSettings)),
@@ -96,6 +100,8 @@ def reference() -> str:
         "",
         "| direction | topic | type | content |",
         "|---|---|---|---|",
+        "| sub | `/rig/description` | `std_msgs/String` | the rig's sample rate and acquisition filter (waited for "
+        "before anything else) |",
         "| sub | `strain` | `sensor_msgs/JointState` | the tail's samples |",
         "| sub | `/excitation/segments` | `std_msgs/String` | program segments: `controller` events, excitation "
         "frequency (transient local) |",
@@ -108,24 +114,25 @@ def reference() -> str:
         "| service | `enable` | `std_srvs/SetBool` | law output on/off, ramped over `transfer_time_s` (bumpless) |",
         "",
         _table("Run-time parameters (changeable while running and by program `controller` events; defaults of the "
-               "right tail, from the plant and rig files):",
-               _rows(ControllerSettings, "", default_settings("right", plant, rig))),
+               "right tail, from the plant file):",
+               _rows(ControllerSettings, "", default_settings("right", plant))),
         _table("Fixed at start (read-only):", [
             "| `tail` | `''` | - | right, left or empty | which tail; empty = from the namespace |",
             "| `model_file` | `''` | - | path | plant parameter file the defaults come from; empty = the shipped one |",
-            "| `rig_file` | `''` | - | path | rig file the defaults come from; empty = the shipped one |",
-        ] + _rows(ControllerSetup, "", default_setup("right", plant, rig))),
+            "| `sample_rate_hz` | `0.0` | Hz | >= 0 | rate the controller is started for; 0 = the rig's (from its "
+            "description); any other rate than the rig's is refused |",
+        ] + _rows(ControllerSetup, "", default_setup("right", plant))),
     ] + _bag_nodes()
     return "\n".join(parts)
 
 
 def _bag_nodes() -> list[str]:
     """The bag recorder and player (tail_identification)."""
-    from tail_identification.bag_player import PlayerSettings
-    from tail_identification.bag_recorder import RecorderSettings
+    from tail_bags.player import PlayerSettings
+    from tail_bags.recorder import RecorderSettings
 
     return [
-        "#### bag_recorder (`tail_identification`)",
+        "#### bag_recorder (`tail_bags`)",
         "",
         "| direction | topic | type | content |",
         "|---|---|---|---|",
@@ -135,7 +142,7 @@ def _bag_nodes() -> list[str]:
         "| service | `~/status` | `std_srvs/Trigger` | JSON counters: received, written, dropped, queue, segments |",
         "",
         _table("Parameters:", _rows(RecorderSettings)),
-        "#### bag_player (`tail_identification`)",
+        "#### bag_player (`tail_bags`)",
         "",
         "| direction | topic | type | content |",
         "|---|---|---|---|",
@@ -149,7 +156,6 @@ def _bag_nodes() -> list[str]:
 def _identification_node() -> list[str]:
     """The identification node (tail_identification)."""
     from tail_identification.identification_node import IdentificationNodeSettings
-    from tail_plant_sim.rig import RigConfig, load_rig_config
 
     return [
         "#### identification_node (`tail_identification`), node `identification`",
@@ -157,6 +163,7 @@ def _identification_node() -> list[str]:
         "| direction | topic | type | content |",
         "|---|---|---|---|",
         "| sub | `/right_tail/strain`, `/left_tail/strain`, `/base/accel` | as published | the live runs' samples |",
+        "| sub | `/rig/description` | `std_msgs/String` | each live run's rate, filter, full scale and clamped tail |",
         "| sub | `/excitation/segments`, `/excitation/progress` | `std_msgs/String` | the program's steps; `done` ends "
         "a live run |",
         "| pub | `/identification/result` | `std_msgs/String` | JSON: identified parameters with 95 % intervals "
@@ -164,16 +171,11 @@ def _identification_node() -> list[str]:
         "| service | `/identification/identify` | `std_srvs/Trigger` | identify now (live runs or `bags`), write "
         "`output_file` |",
         "",
-        _table("Parameters:", _rows(IdentificationNodeSettings) + [
-            "| `rig_file` | `''` | - | path | rig file of the live runs (`rig.*` defaults); empty = the shipped one |"]),
-        _table("Live rig configuration (`rig.*`, changeable: set it to the plant's, e.g. `rig.clamped_tail`):",
-               _rows(RigConfig, "rig.", load_rig_config())),
+        _table("Parameters:", _rows(IdentificationNodeSettings)),
     ]
 
 
 def main() -> None:
-    for pkg in ("tail_plant_sim", "tail_controllers", "tail_identification"):
-        sys.path.insert(0, str(ROOT / "ros2_ws" / "src" / pkg))
     text = reference()
     if "--write" in sys.argv:
         readme = ROOT / "README.md"

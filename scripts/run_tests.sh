@@ -12,4 +12,4 @@ export PYTHONDONTWRITEBYTECODE=1
 cd "$ROOT"
 # Two workers (CI has 2 cores), whole files per worker so module-scoped fixtures (recorded bags,
 # sweeps) are built once; TEST_WORKERS=0 runs serially in this process.
-exec python -m pytest -n "${TEST_WORKERS:-2}" --dist loadfile tests "$@"
+exec python -m pytest -n "${TEST_WORKERS:-2}" --dist loadfile "$@"

@@ -44,7 +44,7 @@ set +u
 # shellcheck disable=SC1091
 source "$VENV/bin/activate"
 set -u
-if ! colcon --log-base log build --base-paths src --event-handlers console_direct- >"$ROOT/.venv/build.log" 2>&1; then
+if ! colcon --log-base log build --symlink-install --base-paths src --event-handlers console_direct- >"$ROOT/.venv/build.log" 2>&1; then
   tail -n 40 "$ROOT/.venv/build.log" >&2
   echo "setup: colcon build failed (log: .venv/build.log)" >&2
   exit 1

@@ -2,23 +2,28 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>tail_plant_sim</name>
-  <version>0.1.0</version>
-  <description>Simulated twin-tail rig of the 1/16-scale F-15 model: plant simulator and excitation generator nodes, ROS-free model, sensors and excitation programs.</description>
+  <version>0.2.0</version>
+  <description>The plant simulator node: the simulated twin-tail rig (tail_model's rig core) publishing what a real rig publishes, in lockstep or real time.</description>
   <maintainer email="testbed@example.org">Twin-tail testbed team</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>tail_common</exec_depend>
+  <exec_depend>tail_model</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <test_depend>tail_excitation</test_depend>
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

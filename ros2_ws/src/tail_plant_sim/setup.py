@@ -1,28 +1,28 @@
-import glob
-
-from setuptools import setup
+from setuptools import find_packages, setup
 
 package_name = "tail_plant_sim"
 
 setup(
     name=package_name,
-    version="0.1.0",
-    packages=[package_name],
+    version="0.2.0",
+    packages=find_packages(exclude=["test"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", glob.glob("config/*.yaml")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="Twin-tail testbed team",
     maintainer_email="testbed@example.org",
-    description="Simulated twin-tail rig of the 1/16-scale F-15 model: plant simulator and excitation generator nodes, ROS-free model, sensors and excitation programs.",
+    description=(
+        "The plant simulator node: the simulated twin-tail rig (tail_model's rig core) publishing what a real"
+        " rig publishes, in lockstep or real time."
+    ),
     license="Apache-2.0",
+    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "plant_simulator = tail_plant_sim.plant_node:main",
-            "excitation_generator = tail_plant_sim.excitation_node:main",
         ],
     },
 )

@@ -1,7 +1,12 @@
 """tail_controller: one tail's controller node (run one per tail, in its namespace).
 
 Thin: the per-sample computation is :class:`tail_controllers.core.TailControllerCore`,
-the same object the ROS-free simulation runs. Relative to its namespace
+the same object the ROS-free simulation runs. The node first waits for the
+rig description (``/rig/description``, latched): the rig's sample rate and
+acquisition filter are the rig's facts, and the core's discrete laws and
+estimators are built for them. Started with ``sample_rate_hz`` other than 0
+and another rate on the rig, it refuses to run (one line naming both, exit
+code 2). Only then does it join the loop: relative to its namespace
 (``/right_tail`` or ``/left_tail``) the node
 
 * subscribes ``strain`` and answers each sample on ``command`` with a
@@ -31,7 +36,12 @@ the same object the ROS-free simulation runs. Relative to its namespace
 
 Parameters: :class:`~tail_controllers.settings.ControllerSetup` (read-only)
 and :class:`~tail_controllers.settings.ControllerSettings` (changeable while
-running; each change is validated and a bad one refused with its reason).
+running). A change is validated completely in the on-set callback -- the new
+law, estimator or tracker is built there (:meth:`TailControllerCore.prepare`),
+so a value the law cannot run with is refused with its reason and the running
+law stays -- and applied in the post-set callback (rclpy's design: on-set
+validates without side effects, post-set applies). Every applied change is
+logged.
 """
 
 from __future__ import annotations
@@ -48,11 +58,18 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import SetBool
-from tail_plant_sim.config import ConfigError, flatten, to_mapping
-from tail_plant_sim.parameters import TAILS, load_plant_parameters
-from tail_plant_sim.ros_io import LATCHED_QOS, LOCKSTEP_QOS, SEGMENTS_TOPIC, ns_from_stamp, run_node, stamp_from_ns
-from tail_plant_sim.ros_params import config_from_node, declare_config, declare_value
-from tail_plant_sim.segments import decode
+
+from tail_common.config import flatten, to_mapping
+from tail_common.errors import ConfigError
+from tail_common.parameters import TAILS, load_plant_parameters
+from tail_common.rig_description import RigDescription, check_rate_matches
+from tail_common.ros.description import subscribe_rig_description
+from tail_common.ros.node_main import run_node
+from tail_common.ros.parameters import config_from_node, declare_config, declare_value
+from tail_common.ros.qos import LATCHED_QOS, LOCKSTEP_QOS
+from tail_common.ros.stamps import ns_from_stamp, stamp_from_ns
+from tail_common.segments import decode
+from tail_common.topics import SEGMENTS_TOPIC
 
 from .core import TailControllerCore
 from .safety import Watchdog
@@ -87,18 +104,21 @@ class TailControllerNode(Node):
             )
         model_file = declare_value(self, "model_file", "", "plant parameter file the defaults come from; "
                                    "empty = the shipped one", read_only=True)
-        rig_file = declare_value(self, "rig_file", "", "rig file the defaults come from; empty = the shipped one",
-                                 read_only=True)
-        from tail_plant_sim.rig import load_rig_config  # (scipy: loaded once rclpy handles signals)
-
+        self.expected_sample_rate_hz = float(declare_value(
+            self, "sample_rate_hz", 0.0, "rig sample rate this controller is started for; 0 = the rig's (from its "
+            "description); another rate than the rig's is refused", read_only=True))
         plant = load_plant_parameters(model_file or None)
-        rig = load_rig_config(rig_file or None)
-        declare_config(self, "", default_setup(self.tail, plant, rig), read_only=True)
-        declare_config(self, "", default_settings(self.tail, plant, rig), read_only=False)
+        declare_config(self, "", default_setup(self.tail, plant), read_only=True)
+        declare_config(self, "", default_settings(self.tail, plant), read_only=False)
         self.setup: ControllerSetup = config_from_node(self, "", ControllerSetup)
-        self.core = TailControllerCore(self.tail, self.setup, config_from_node(self, "", ControllerSettings))
-        self._runtime_names = set(flatten(to_mapping(self.core.settings)))
+        self._settings: ControllerSettings = config_from_node(self, "", ControllerSettings)
+        self._runtime_names = set(flatten(to_mapping(self._settings)))
+        self.core: TailControllerCore | None = None
+        self.rig: RigDescription | None = None
+        self._proposed = None  # (parameter names and values, Reconfiguration) validated by on-set
+        self.fatal_error: ConfigError | None = None  # a configuration error met in a callback: the process ends
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
 
         self._command = JointState(name=[f"{self.tail}_tail"])
         self._command.header.frame_id = f"{self.tail}_tail_pzt"
@@ -109,10 +129,33 @@ class TailControllerNode(Node):
         self._pending_since = 0.0
         self._awaiting_segments = True
         self._watchdog = Watchdog(self.setup.safety.watchdog_timeout_s)
-        self.counters = {"stale_samples": 0, "bad_segments": 0, "segment_wait_timeouts": 0}
+        self.counters = {"stale_samples": 0, "bad_segments": 0, "segment_wait_timeouts": 0,
+                         "bad_rig_descriptions": 0}
         self._reported = (0, 0)  # (invalid samples, applied events) already reported
         self._last_urgent = 0.0
+        self._description_sub = subscribe_rig_description(self, self._on_rig_description)
+        self.get_logger().info(f"{self.tail} tail: waiting for the rig description")
 
+    def _on_rig_description(self, description: RigDescription | None, error: str | None) -> None:
+        """Build the core for the rig's sample rate and filter, then join the loop (once)."""
+        if description is None:
+            self.counters["bad_rig_descriptions"] += 1
+            self.get_logger().error(f"rejected rig description: {error}")
+            return
+        if self.rig is not None:
+            if description != self.rig:
+                self.counters["bad_rig_descriptions"] += 1
+                self.get_logger().error(f"ignored a second rig description (session {description.session_id}); "
+                                        f"running for session {self.rig.session_id}")
+            return
+        try:
+            check_rate_matches(self.expected_sample_rate_hz, description, f"the {self.tail} controller")
+            core = TailControllerCore(self.tail, self.setup, self._settings, description)
+        except ConfigError as err:  # (ends the process in one line, exit code 2: tail_common.ros.node_main)
+            self.fatal_error = err
+            return
+        self.rig = description
+        self.core = core
         self._pub = self.create_publisher(JointState, "command", LOCKSTEP_QOS)
         self._power_pub = self.create_publisher(Vector3Stamped, "power", 10)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -124,20 +167,44 @@ class TailControllerNode(Node):
         self.create_timer(self.setup.diagnostics_period_s, self._publish_diagnostics, clock=steady)
         self.get_logger().info(f"{self.tail} tail: law {self.core.settings.law}, "
                                f"{'enabled' if self.core.settings.enabled else 'disabled'}, "
+                               f"{description.sample_rate_hz:g} Hz (session {description.session_id}), "
                                f"limits +/-{self.setup.safety.voltage_limit_v:g} V, "
                                f"{self.setup.safety.slew_limit_v_per_s:g} V/s")
 
+    @property
+    def settings(self) -> ControllerSettings:
+        """The settings in force (the core's once it runs)."""
+        return self.core.settings if self.core is not None else self._settings
+
     # -- parameters and the enable service ------------------------------------------------
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Validate a proposed change completely (no side effects): build what it needs, keep it for post-set."""
         changes = {p.name: p.value for p in params if p.name in self._runtime_names}
+        self._proposed = None
         if not changes:
             return SetParametersResult(successful=True)
         try:
-            settings = with_parameters(self.core.settings, changes, self.setup)
+            settings = with_parameters(self.settings, changes, self.setup)
+            change = self.core.prepare(settings) if self.core is not None and settings != self.settings else None
         except ConfigError as err:
             return SetParametersResult(successful=False, reason=str(err))
-        self.core.configure(settings)
+        self._proposed = (changes, settings, change)
         return SetParametersResult(successful=True)
+
+    def _on_parameters_set(self, params: list[Parameter]) -> None:
+        """Apply the change on-set validated (post-set: the parameters are set)."""
+        proposed, self._proposed = self._proposed, None
+        changes = {p.name: p.value for p in params if p.name in self._runtime_names}
+        if proposed is None or proposed[0] != changes:
+            return
+        _, settings, change = proposed
+        if settings == self.settings:
+            return
+        if self.core is None:
+            self._settings = settings
+        else:
+            self.core.apply(change)
+        self.get_logger().info("parameters set: " + ", ".join(f"{k} = {v!r}" for k, v in sorted(changes.items())))
 
     def _mirror_parameters(self) -> None:
         """Make the ROS parameters show the core's settings (after a program event or the service)."""
@@ -149,6 +216,7 @@ class TailControllerNode(Node):
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         self.core.set_enabled(request.data)
+        self.get_logger().info(f"enable service: {'enabled' if request.data else 'disabled'}")
         self._mirror_parameters()
         response.success = True
         response.message = (f"{self.tail} controller {'enabled' if request.data else 'disabled'} "

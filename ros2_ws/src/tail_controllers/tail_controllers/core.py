@@ -28,7 +28,7 @@ At each sample, in this order:
 
 Everything depends only on the samples, segments and settings, never on
 wall time, so the node graph in lockstep and
-:func:`tail_plant_sim.simulation.simulate` give bit-identical commands.
+:func:`tail_model.simulation.simulate` give bit-identical commands.
 """
 
 from __future__ import annotations
@@ -36,46 +36,67 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
-from typing import Any, Iterable, Mapping
+from typing import TYPE_CHECKING, Any, Iterable, Mapping
 
-from typing import TYPE_CHECKING
-
-from tail_plant_sim.config import ConfigError
-from tail_plant_sim.parameters import TAILS, PlantParameters
-from tail_plant_sim.segments import OPEN_END, Event, Segment
+from tail_common.acquisition import check_sample_rate_hz, sample_period_ns
+from tail_common.errors import ConfigError
+from tail_common.parameters import TAILS, PlantParameters
+from tail_common.segments import OPEN_END, Event, Segment
 
 from .frequency_tracking import ZeroCrossingTracker, response_frequency_hz
-from .laws import LawInput, TailModel, make_law
+from .laws import ControlledTail, LawInput, make_law
 from .power import PowerMeter
 from .safety import ActuatorSafety
-from .settings import (ControllerSettings, ControllerSetup, default_settings, default_setup, setup_with_parameters,
-                       with_parameters)
+from .settings import (
+    ControllerSettings,
+    ControllerSetup,
+    default_settings,
+    default_setup,
+    setup_with_parameters,
+    with_parameters,
+)
 from .velocity_estimation import make_velocity_estimator
 
 if TYPE_CHECKING:
-    from tail_plant_sim.rig import RigConfig
+    from tail_common.rig_description import Sampling
 
-__all__ = ["TailControllerCore", "make_controllers"]
+__all__ = ["TailControllerCore", "Reconfiguration", "make_controllers"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Reconfiguration:
+    """A validated change of a core's settings, built by :meth:`TailControllerCore.prepare`.
+
+    Holds the new settings and the objects the change needs (a new law to
+    crossfade to, a new velocity estimator or tracker), all built already:
+    applying it (:meth:`TailControllerCore.apply`) cannot fail.
+    """
+
+    settings: ControllerSettings
+    law: Any = None  # the new law, when the law changes
+    estimator: Any = None  # the new velocity estimator, when its settings change
+    tracker: Any = None  # the new frequency tracker, when its settings change
 
 
 class TailControllerCore:
     """See the module docstring."""
 
-    def __init__(self, tail: str, setup: ControllerSetup, settings: ControllerSettings):
+    def __init__(self, tail: str, setup: ControllerSetup, settings: ControllerSettings, sampling: Sampling):
         if tail not in TAILS:
             raise ConfigError(f"tail {tail!r} is unknown; accepted: {', '.join(TAILS)}")
         self.tail = tail
         self.setup = setup
         self.settings = settings
-        self.period_ns = int(round(1e9 / setup.sample_rate_hz))
-        self.period_s = setup.sample_period_s
-        self.model = TailModel(2.0 * math.pi * setup.natural_frequency_hz, setup.actuator_gain_ue_per_s2_v,
-                               setup.safety.voltage_limit_v, tail, setup.sample_rate_hz)
+        self.sampling = sampling
+        self.sample_rate_hz = check_sample_rate_hz(sampling.sample_rate_hz)
+        self.period_ns = sample_period_ns(self.sample_rate_hz)
+        self.period_s = 1.0 / self.sample_rate_hz
+        self.model = ControlledTail(2.0 * math.pi * setup.natural_frequency_hz, setup.actuator_gain_ue_per_s2_v,
+                                    setup.safety.voltage_limit_v, tail, self.sample_rate_hz)
         self.safety = ActuatorSafety(setup.safety)
         self.power = PowerMeter(setup.power.capacitance_f, setup.power.window_s, self.period_s)
-        self.estimator = make_velocity_estimator(settings.velocity, setup.sample_rate_hz,
-                                                 setup.actuator_gain_ue_per_s2_v)
-        self.tracker = ZeroCrossingTracker(settings.tracker, setup.sample_rate_hz)
+        self.estimator = make_velocity_estimator(settings.velocity, sampling, setup.actuator_gain_ue_per_s2_v)
+        self.tracker = ZeroCrossingTracker(settings.tracker, self.sample_rate_hz)
         self.law = make_law(settings.law, self.model, settings)
         self._outgoing = None  # law being faded out during a law change
         self._fade = 1.0  # weight of the current law in the output
@@ -94,30 +115,47 @@ class TailControllerCore:
         self.peak_voltage_v = 0.0
 
     # -- configuration ------------------------------------------------------------------
-    def configure(self, settings: ControllerSettings) -> None:
-        """Run with ``settings`` from the next sample on, keeping every state that can be kept.
+    def prepare(self, settings: ControllerSettings) -> Reconfiguration:
+        """Validate ``settings`` completely and build what they need, changing nothing (:class:`ConfigError`).
+
+        Everything that could refuse the settings runs here: the new law is
+        built (a neural weight file is read and checked; for the running law,
+        a probe of the same law checks the new gains), and so are a changed
+        velocity estimator and tracker (their corners against the Nyquist
+        frequency, the observer's bandwidth). A node calls this when a
+        parameter change is proposed and :meth:`apply` once it is accepted.
+        """
+        law = make_law(settings.law, self.model, settings)  # (for the running law: a probe, discarded)
+        changes_law = settings.law != self.settings.law
+        estimator = (make_velocity_estimator(settings.velocity, self.sampling, self.setup.actuator_gain_ue_per_s2_v)
+                     if settings.velocity != self.settings.velocity else None)
+        tracker = (ZeroCrossingTracker(settings.tracker, self.sample_rate_hz)
+                   if settings.tracker != self.settings.tracker else None)
+        return Reconfiguration(settings, law if changes_law else None, estimator, tracker)
+
+    def apply(self, change: Reconfiguration) -> None:
+        """Run with a prepared change from the next sample on, keeping every state that can be kept.
 
         A new law starts a crossfade from the current one; new gains, damping
         or tuning act at once on the running law; a new velocity estimator or
-        tracker is rebuilt (settled on the last strain: a short transient).
+        tracker takes over settled on the last strain (a short transient).
         """
-        old = self.settings
-        if settings == old:
-            return
-        # The law first: a law that cannot start (a bad neural weight file) raises before anything has changed.
-        if settings.law != old.law:
-            law = make_law(settings.law, self.model, settings)
-            self._outgoing, self.law, self._fade = self.law, law, 0.0
-        else:
-            self.law.configure(settings)
-        if settings.velocity != old.velocity:
-            self.estimator = make_velocity_estimator(settings.velocity, self.setup.sample_rate_hz,
-                                                     self.setup.actuator_gain_ue_per_s2_v)
+        if change.law is not None:
+            self._outgoing, self.law, self._fade = self.law, change.law, 0.0
+        elif change.settings != self.settings:
+            self.law.configure(change.settings)
+        if change.estimator is not None:
+            self.estimator = change.estimator
             self.estimator.reset(self._last_valid_strain or 0.0)
-        if settings.tracker != old.tracker:
-            self.tracker = ZeroCrossingTracker(settings.tracker, self.setup.sample_rate_hz)
+        if change.tracker is not None:
+            self.tracker = change.tracker
             self.tracker.reset(self._last_valid_strain or 0.0)
-        self.settings = settings
+        self.settings = change.settings
+
+    def configure(self, settings: ControllerSettings) -> None:
+        """:meth:`prepare` then :meth:`apply`: a refused change raises and leaves everything as it was."""
+        if settings != self.settings:
+            self.apply(self.prepare(settings))
 
     def set_parameters(self, changes: Mapping[str, Any] | Iterable[tuple[str, Any]]) -> ControllerSettings:
         """Change flat-named parameters (validated; :class:`ConfigError` on a bad one); returns the new settings."""
@@ -264,19 +302,21 @@ class TailControllerCore:
         }
 
 
-def make_controllers(plant: PlantParameters, rig: RigConfig, parameters: Mapping[str, Any] | None = None,
+def make_controllers(plant: PlantParameters, rig: Sampling, parameters: Mapping[str, Any] | None = None,
                      setup_parameters: Mapping[str, Any] | None = None,
                      tails: Iterable[str] = TAILS) -> dict[str, TailControllerCore]:
     """One core per tail, as the node would start it for this plant and rig, with parameters changed.
 
-    ``parameters`` are run-time (settings) names, ``setup_parameters`` the
+    ``rig`` is what the controllers take from the rig description (its
+    sample rate and acquisition filter): a ``RigDescription``, or the
+    simulator's ``RigConfig``. ``parameters`` are run-time (settings) names, ``setup_parameters`` the
     read-only ones, both flat (``cubic_velocity.gain_s_per_ue2``,
     ``safety.voltage_limit_v``). The result plugs into
-    :func:`tail_plant_sim.simulation.simulate` as its ``controllers``.
+    :func:`tail_model.simulation.simulate` as its ``controllers``.
     """
     out = {}
     for tail in tails:
-        setup = setup_with_parameters(default_setup(tail, plant, rig), dict(setup_parameters or {}))
-        settings = with_parameters(default_settings(tail, plant, rig), dict(parameters or {}))
-        out[tail] = TailControllerCore(tail, setup, settings)
+        setup = setup_with_parameters(default_setup(tail, plant), dict(setup_parameters or {}))
+        settings = with_parameters(default_settings(tail, plant), dict(parameters or {}))
+        out[tail] = TailControllerCore(tail, setup, settings, rig)
     return out

@@ -20,7 +20,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from tail_plant_sim.config import ConfigError
+
+from tail_common.errors import ConfigError
 
 __all__ = ["FirstOrderFilter", "oscillator_step"]
 

@@ -27,7 +27,7 @@ from __future__ import annotations
 import collections
 import math
 
-from tail_plant_sim.segments import Segment
+from tail_common.segments import Segment
 
 from .filters import FirstOrderFilter
 from .settings import AbsorberSettings, TrackerSettings

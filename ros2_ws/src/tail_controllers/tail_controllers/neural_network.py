@@ -15,13 +15,13 @@ finite-difference checks and weight files see one array. Every method takes a
 batch: ``x`` has shape (batch, n_inputs) and outputs have shape
 (batch, n_outputs).
 
-Choices (the issue is silent): the emulator's output is linear (its target,
+Choices (where the dissertation is silent): the emulator's output is linear (its target,
 the scaled strain, reaches +/-1, where a tanh output would have to
 saturate), the neurocontroller's output is tanh (its voltage is bounded like
 the DSP's output stage); initial weights are uniform in +/- 1/sqrt(fan_in)
 from a seeded generator (:meth:`MLP.initial_parameters`); the
 neurocontroller's biases are then held at zero (an odd network, see
-:mod:`tail_controllers.neuro_training`).
+:mod:`tail_analysis.neural_training.training`).
 """
 
 from __future__ import annotations

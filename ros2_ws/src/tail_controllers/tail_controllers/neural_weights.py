@@ -32,13 +32,19 @@ import math
 import pathlib
 from typing import Any, Mapping
 
-from tail_plant_sim.config import ConfigError
-from tail_plant_sim.parameters import TAILS
-from tail_plant_sim.resources import package_config_path
+from tail_common.errors import ConfigError
+from tail_common.parameters import TAILS
+from tail_common.resources import package_config_path
 
 from .neural_network import MLP, Scaling
-from .neuro_models import CONTROLLER_NETWORK, EMULATOR_NETWORK, REFERENCE_KINDS, Emulator, Neurocontroller, \
-    ReferenceModel
+from .neuro_models import (
+    CONTROLLER_NETWORK,
+    EMULATOR_NETWORK,
+    REFERENCE_KINDS,
+    Emulator,
+    Neurocontroller,
+    ReferenceModel,
+)
 
 __all__ = ["FORMAT", "VERSION", "NeuralWeights", "save_weights", "load_weights", "shipped_weights_path"]
 

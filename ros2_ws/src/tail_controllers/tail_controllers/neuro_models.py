@@ -2,7 +2,7 @@
 
 * :class:`Emulator` -- the 5-5-1 MLP that predicts a tail's measured strain
   y(k) (ue) from f(k), f(k-1), f(k-2) (actuator volts; f(k) is the voltage
-  held over [t_(k-1), t_k), see :mod:`tail_controllers.neuro_data`) and
+  held over [t_(k-1), t_k), see :mod:`tail_analysis.neural_training.data`) and
   y(k-1), y(k-2). One-step ("series-parallel") prediction feeds it measured
   strains; free-run ("parallel", recursive) prediction feeds it its own.
 * :class:`Neurocontroller` -- the 2-5-1 MLP that computes f(k) (V) from
@@ -151,7 +151,7 @@ class Neurocontroller:
         # Plain-float copies with the input scaling folded in: the law evaluates the
         # network once per sample, where numpy's per-call overhead would dominate.
         rows = tuple((float(w1[j, 0]) / s.strain_scale_ue, float(w1[j, 1]) / s.strain_scale_ue, float(b1[j]),
-                           float(w2[0, j])) for j in range(CONTROLLER_NETWORK.n_hidden))
+                      float(w2[0, j])) for j in range(CONTROLLER_NETWORK.n_hidden))
         object.__setattr__(self, "_rows", rows)
         object.__setattr__(self, "_bias", float(b2[0]))
 
@@ -208,4 +208,3 @@ class ReferenceModel:
             out[..., j] = r
             r1, r2 = r, r1
         return out
-

@@ -1,13 +1,13 @@
 """Configuration of one tail's controller: what is fixed at start, and what may change while it runs.
 
 Two frozen, validated dataclasses (built strictly by
-:func:`tail_plant_sim.config.from_mapping`, exposed as ROS parameters by the
-node with :mod:`tail_plant_sim.ros_params`):
+:func:`tail_common.config.from_mapping`, exposed as ROS parameters by the
+node with :mod:`tail_common.ros.parameters`):
 
 * :class:`ControllerSetup` -- fixed at start (read-only parameters): the
-  sample rate, the tail's natural frequency and actuator gain, the safety
-  limits, the PZT capacitance and the node's own timing. A running program
-  can never loosen a safety limit.
+  tail's natural frequency and actuator gain, the safety limits, the PZT
+  capacitance and the node's own timing. A running program can never loosen a
+  safety limit.
 * :class:`ControllerSettings` -- changeable while running (ROS parameters,
   the ``enable`` service, and ``controller`` events of the excitation
   program): the law, its gains, absorber damping and tuning, the velocity
@@ -16,12 +16,16 @@ node with :mod:`tail_plant_sim.ros_params`):
 Parameter names are the dotted field paths, e.g. ``law``,
 ``cubic_velocity.gain_s_per_ue2``, ``ppf.damping_ratio``,
 ``safety.voltage_limit_v``. Defaults that describe the tail (its
-frequencies, damping, actuator gain, the acquisition filter the strain
-passes through) come from the shipped plant and rig files
+frequencies and actuator gain) come from the shipped plant parameter file
 (:func:`default_setup`, :func:`default_settings`), so a controller started
 with no parameters matches the simulated rig.
 
-Gains are in the model units of DESIGN.md (forces in ue/s^2); each law
+The rig's own facts -- its sample rate and the acquisition filter the strain
+passed through -- are not settings of the controller: it takes them from the
+rig description (:mod:`tail_common.rig_description`), the one place that
+owns them, and designs its discrete laws and estimators for them.
+
+Gains are in the model units of docs/model.md (forces in ue/s^2); each law
 converts its force to volts through ``actuator_gain_ue_per_s2_v`` (see
 :mod:`tail_controllers.laws`).
 """
@@ -30,13 +34,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TYPE_CHECKING, Any, Iterable, Mapping
+from typing import Any, Iterable, Mapping
 
-from tail_plant_sim.config import ConfigError, flatten, from_mapping, param, to_mapping, unflatten, validate
-from tail_plant_sim.parameters import PlantParameters
-
-if TYPE_CHECKING:  # (the node imports nothing heavy before rclpy is up: see controller_node)
-    from tail_plant_sim.rig import RigConfig
+from tail_common.config import flatten, from_mapping, param, to_mapping, unflatten, validate
+from tail_common.errors import ConfigError
+from tail_common.parameters import PlantParameters
 
 __all__ = [
     "LAW_NAMES",
@@ -118,8 +120,6 @@ class PowerSettings:
 class ControllerSetup:
     """Fixed at start (read-only parameters)."""
 
-    sample_rate_hz: float = param(2000.0, description="rig sample rate the discrete laws are designed for",
-                                  unit="Hz", gt=0.0)
     natural_frequency_hz: float = param(description="w_i / 2 pi of this tail, the w_i of the PPF and saturation laws",
                                         unit="Hz", gt=0.0)
     actuator_gain_ue_per_s2_v: float = param(description="K_i: force per PZT volt, V = force / K_i",
@@ -135,14 +135,6 @@ class ControllerSetup:
 
     def __post_init__(self) -> None:
         validate(self)
-        period_ns = 1e9 / self.sample_rate_hz
-        if period_ns != round(period_ns):
-            raise ConfigError(f"sample_rate_hz = {self.sample_rate_hz:g} must divide 1e9 (the rig's exact stamps)")
-
-    @property
-    def sample_period_s(self) -> float:
-        """Nominal sample period, s."""
-        return 1.0 / self.sample_rate_hz
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -159,9 +151,6 @@ class VelocitySettings:
                                          unit="Hz", gt=0.0)
     observer_bandwidth_hz: float = param(30.0, description="observer: natural frequency of the estimation error",
                                          unit="Hz", gt=0.0)
-    sensor_filter_cutoff_hz: float = param(description="acquisition low-pass the strain passed through (compensated)",
-                                           unit="Hz", gt=0.0)
-    sensor_filter_order: int = param(description="its Butterworth order; 0 = none", ge=0, le=8)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -243,7 +232,7 @@ NEURAL_REFERENCES = ("zero", "oscillator")
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class NeuralSettings:
-    """Neurocontroller (ch. 4): which trained network runs (see :mod:`tail_controllers.neural_law`)."""
+    """Neurocontroller (ch. 4): which trained network runs (see :mod:`tail_controllers.laws.neural`)."""
 
     weights_file: str = param("", description="neural weight file of this tail; empty = the shipped one")
     reference: str = param("zero", description="reference model the network was trained for: zero or oscillator "
@@ -275,28 +264,27 @@ class ControllerSettings:
         validate(self)
 
 
-def default_setup(tail: str, plant: PlantParameters, rig: RigConfig) -> ControllerSetup:
-    """Setup of ``tail``'s controller matching the plant parameters ``plant`` and the rig's sample rate."""
+def default_setup(tail: str, plant: PlantParameters) -> ControllerSetup:
+    """Setup of ``tail``'s controller matching the plant parameters ``plant``."""
     p = plant.tail(tail)
-    return ControllerSetup(sample_rate_hz=rig.sample_rate_hz, natural_frequency_hz=p.natural_frequency_hz,
+    return ControllerSetup(natural_frequency_hz=p.natural_frequency_hz,
                            actuator_gain_ue_per_s2_v=p.actuator_gain_ue_per_s2_v)
 
 
-def default_settings(tail: str, plant: PlantParameters, rig: RigConfig) -> ControllerSettings:
-    """Settings of ``tail``'s controller matching the plant and the rig's acquisition filter.
+def default_settings(tail: str, plant: PlantParameters) -> ControllerSettings:
+    """Settings of ``tail``'s controller matching the plant.
 
     The observer models the tail with the other one held still,
-    sqrt(w_i^2 + k); the velocity estimates are exact at that frequency and
-    compensate the acquisition filter of ``rig``. Absorbers default to the
+    sqrt(w_i^2 + k); the velocity estimates are exact at that frequency (and
+    compensate the rig's acquisition filter, which the core takes from the
+    rig description). Absorbers default to the
     tail's frequency (PPF) and half of it (saturation), tracking the
     excitation generator. Default gains are the calibrated values of the
     README's Controllers section.
     """
     clamped_hz = plant.clamped_frequency_hz(tail)
     p = plant.tail(tail)
-    velocity = VelocitySettings(design_frequency_hz=clamped_hz, observer_frequency_hz=clamped_hz,
-                                sensor_filter_cutoff_hz=rig.acquisition_filter.cutoff_hz,
-                                sensor_filter_order=rig.acquisition_filter.order)
+    velocity = VelocitySettings(design_frequency_hz=clamped_hz, observer_frequency_hz=clamped_hz)
     return ControllerSettings(
         velocity=velocity,
         ppf=PPFSettings(gain=0.1, damping_ratio=0.1, frequency_hz=p.natural_frequency_hz),

@@ -46,12 +46,17 @@ from __future__ import annotations
 
 import cmath
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-from tail_plant_sim.config import ConfigError
+
+from tail_common.errors import ConfigError
 
 from .filters import FirstOrderFilter
 from .settings import VelocitySettings
+
+if TYPE_CHECKING:
+    from tail_common.rig_description import Sampling
 
 __all__ = [
     "target_response",
@@ -65,24 +70,24 @@ __all__ = [
 OBSERVER_DAMPING_RATIO = 0.7
 
 
-def _sensor(settings: VelocitySettings, sample_rate_hz: float):
+def _sensor(sampling: Sampling):
     # scipy is imported where it is used: the controller node must get rclpy's signal handlers installed
     # before the second it takes to load on a busy machine (a SIGTERM at start-up then ends it cleanly).
-    from tail_plant_sim.sensors import LowPassConfig, LowPassFilter
+    from tail_common.acquisition import LowPassFilter
 
-    return LowPassFilter(LowPassConfig(settings.sensor_filter_cutoff_hz, settings.sensor_filter_order), sample_rate_hz)
+    return LowPassFilter(sampling.acquisition_filter, sampling.sample_rate_hz)
 
 
 def _scalar(x) -> complex:
     return complex(np.ravel(x)[0])
 
 
-def target_response(frequency_hz, settings: VelocitySettings, sample_rate_hz: float) -> np.ndarray:
+def target_response(frequency_hz, sampling: Sampling) -> np.ndarray:
     """T(jw): true strain rate half a sample ahead per unit of measured strain (module docstring)."""
     f = np.asarray(frequency_hz, dtype=float)
     w = 2.0 * np.pi * f
-    sensor = _sensor(settings, sample_rate_hz).frequency_response(f).reshape(f.shape)
-    return 1j * w * np.exp(0.5j * w / sample_rate_hz) / sensor
+    sensor = _sensor(sampling).frequency_response(f).reshape(f.shape)
+    return 1j * w * np.exp(0.5j * w / sampling.sample_rate_hz) / sensor
 
 
 class LowPassVelocityEstimator:
@@ -90,14 +95,15 @@ class LowPassVelocityEstimator:
 
     method = "lowpass"
 
-    def __init__(self, settings: VelocitySettings, sample_rate_hz: float):
+    def __init__(self, settings: VelocitySettings, sampling: Sampling):
         self.settings = settings
+        sample_rate_hz = sampling.sample_rate_hz
         self._high = FirstOrderFilter("high", settings.dc_block_hz, sample_rate_hz)
         self._low = FirstOrderFilter("low", settings.lowpass_corner_hz, sample_rate_hz)
         f = settings.design_frequency_hz
         x = _scalar(self._high.frequency_response(f) * self._low.frequency_response(f))
         y = _scalar(self._high.frequency_response(f))
-        t = _scalar(target_response(f, settings, sample_rate_hz))
+        t = _scalar(target_response(f, sampling))
         # a x + b y = t, with a and b real.
         self.a, self.b = np.linalg.solve([[x.real, y.real], [x.imag, y.imag]], [t.real, t.imag])
         self.a, self.b = float(self.a), float(self.b)
@@ -123,11 +129,12 @@ class ObserverVelocityEstimator:
 
     method = "observer"
 
-    def __init__(self, settings: VelocitySettings, sample_rate_hz: float, actuator_gain_ue_per_s2_v: float):
+    def __init__(self, settings: VelocitySettings, sampling: Sampling, actuator_gain_ue_per_s2_v: float):
         import scipy.linalg
         import scipy.signal
 
         self.settings = settings
+        sample_rate_hz = sampling.sample_rate_hz
         h = 1.0 / sample_rate_hz
         w0 = 2.0 * math.pi * settings.observer_frequency_hz
         a = np.array([[0.0, 1.0], [-w0 * w0, 0.0]])
@@ -145,7 +152,7 @@ class ObserverVelocityEstimator:
         # Current-estimator form: the error obeys e_k = (I - L C) Ad e_{k-1}; place its poles.
         gain = scipy.signal.place_poles(ad.T, (c @ ad).T, poles).gain_matrix.T[:, 0]
         w_design = 2.0 * math.pi * settings.design_frequency_hz
-        sensor = _scalar(_sensor(settings, sample_rate_hz).frequency_response(settings.design_frequency_hz))
+        sensor = _scalar(_sensor(sampling).frequency_response(settings.design_frequency_hz))
         self.advance_s = -cmath.phase(sensor) / w_design + 0.5 * h
         out = scipy.linalg.expm(a * self.advance_s)[1] / abs(sensor)
         self._ad = tuple(float(x) for x in ad.ravel())
@@ -185,8 +192,8 @@ class ObserverVelocityEstimator:
         return result.reshape(np.shape(frequency_hz))
 
 
-def make_velocity_estimator(settings: VelocitySettings, sample_rate_hz: float, actuator_gain_ue_per_s2_v: float):
-    """The estimator ``settings.method`` names."""
+def make_velocity_estimator(settings: VelocitySettings, sampling: Sampling, actuator_gain_ue_per_s2_v: float):
+    """The estimator ``settings.method`` names, for the rig's ``sampling`` (rate and acquisition filter)."""
     if settings.method == "lowpass":
-        return LowPassVelocityEstimator(settings, sample_rate_hz)
-    return ObserverVelocityEstimator(settings, sample_rate_hz, actuator_gain_ue_per_s2_v)
+        return LowPassVelocityEstimator(settings, sampling)
+    return ObserverVelocityEstimator(settings, sampling, actuator_gain_ue_per_s2_v)

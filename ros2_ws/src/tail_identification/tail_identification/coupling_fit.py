@@ -5,7 +5,7 @@ modulation equations' force-response curves and compared them by eye with
 the measured ones. Here k is the least-squares solution of that comparison,
 with a confidence interval.
 
-Model (the plant's ODE, ``tail_plant_sim.model``, both tails free), written
+Model (the plant's ODE, ``tail_model.model``, both tails free), written
 with each tail's *clamped* stiffness ``K_i = W_i^2 = w_i^2 + k``, which the
 clamped-tail tests measure directly (:func:`tail_identification.modal.free_decay`
 gives ``W_i``, :func:`tail_identification.force_response_fit.fit_force_response`
@@ -31,10 +31,10 @@ time); the sign of ``A_2`` relative to ``A_1``, which gamma_2 / 2 leaves open
 Both tails' A_i change sign together under ``phi -> phi + pi`` (one
 excitation period), a symmetry of the model.
 
-Method (choices where the issue is silent)
+Method (choices where the dissertation is silent)
 ------------------------------------------
 1. **First order, closed form** (a start): the modulation equations
-   (:class:`tail_identification.modulation.ModulationSystem`) at the measured
+   (:class:`tail_analysis.modulation.ModulationSystem`) at the measured
    state are affine in k with the clamped frequencies held, ``g(B) + k c B_j``;
    their equation error is least squares in k.
 2. **First order, output error** (the analysis module's curves): for each
@@ -75,21 +75,28 @@ from typing import Iterable, Sequence
 
 import numpy as np
 from scipy import optimize
-from tail_plant_sim.config import ConfigError
-from tail_plant_sim.parameters import TAILS, PlantParameters, TailParameters
-from tail_plant_sim.sensors import LowPassConfig
 
-from .equilibria import ConvergenceError, newton
+from tail_analysis.equilibria import newton
+from tail_analysis.modulation import CaseConfig, ModulationSystem
+from tail_common.acquisition import LowPassConfig
+from tail_common.errors import ConfigError, ConvergenceError
+from tail_common.parameters import TAILS, PlantParameters, TailParameters
+from tail_common.signal_fits import harmonic_fit
+
 from .estimates import CONFIDENCE, Estimate, delta_method_estimate, least_squares_estimates
-from .force_response_fit import PARAMETER_NAMES, ForceResponseFit, MeasurementWindow, ParametricHarmonicBalance, \
-    exclusion_reason, sweep_points
+from .force_response_fit import (
+    PARAMETER_NAMES,
+    ForceResponseFit,
+    MeasurementWindow,
+    ParametricHarmonicBalance,
+    exclusion_reason,
+    sweep_points,
+)
 from .modal import FreeDecay
-from .modulation import CaseConfig, ModulationSystem
-from .response import harmonic_fit
 
 __all__ = [
     "TAIL_INPUTS",
-    "TailModel",
+    "ClampedTailModel",
     "CoupledPoint",
     "coupled_sweep_points",
     "CoupledHarmonicBalance",
@@ -97,12 +104,12 @@ __all__ = [
     "fit_coupling",
 ]
 
-#: The clamped-tail quantities a :class:`TailModel` holds, in order: PARAMETER_NAMES and K = W^2.
+#: The clamped-tail quantities a :class:`ClampedTailModel` holds, in order: PARAMETER_NAMES and K = W^2.
 TAIL_INPUTS = PARAMETER_NAMES + ("clamped_stiffness_per_s2",)
 
 
 @dataclasses.dataclass(frozen=True)
-class TailModel:
+class ClampedTailModel:
     """One tail as the clamped tests identified it: ``values`` in :data:`TAIL_INPUTS` order, ``covariance`` (5, 5).
 
     ``values`` = (mu 1/s, mq 1/ue, alpha 1/(s^2 ue^2), eta 1/(s^2 g), K = W^2 1/s^2).
@@ -129,7 +136,7 @@ class TailModel:
         return math.sqrt(self.values[4]) / (2.0 * math.pi)
 
     @classmethod
-    def from_fits(cls, decay: FreeDecay, sweep: ForceResponseFit) -> "TailModel":
+    def from_fits(cls, decay: FreeDecay, sweep: ForceResponseFit) -> "ClampedTailModel":
         """From a free decay (W) and the amplitude sweep fitted with that W (mu, mq, alpha, eta).
 
         The sweep's estimates depend on the W it was given; their joint covariance
@@ -146,7 +153,7 @@ class TailModel:
         return cls(values, covariance)
 
     @classmethod
-    def from_parameters(cls, params: PlantParameters, tail: str) -> "TailModel":
+    def from_parameters(cls, params: PlantParameters, tail: str) -> "ClampedTailModel":
         """The exact clamped-tail model of ``tail`` (zero covariance): a reference for tests and designs."""
         p = params.tail(tail)
         w = 2.0 * math.pi * params.clamped_frequency_hz(tail)
@@ -154,9 +161,9 @@ class TailModel:
                              p.parametric_gain_per_s2_g, w * w]), np.zeros((5, 5)))
 
 
-def _plant(models: Sequence[TailModel], k: float, base: PlantParameters | None = None) -> PlantParameters:
+def _plant(models: Sequence[ClampedTailModel], k: float, base: PlantParameters | None = None) -> PlantParameters:
     """PlantParameters with these clamped-tail models and coupling k (w_i = sqrt(K_i - k))."""
-    from tail_plant_sim.parameters import load_plant_parameters
+    from tail_common.parameters import load_plant_parameters
 
     base = base or load_plant_parameters()
     tails = {}
@@ -272,7 +279,7 @@ class CoupledHarmonicBalance:
         """Periodic orbit near ``start`` (a solution vector, e.g. from :meth:`start_vector`).
 
         Returns ``(x, sensitivity)``: the solution and d(first harmonics) / d(theta_right, theta_left, k),
-        shape (4, 11). Raises :class:`~tail_identification.equilibria.ConvergenceError`.
+        shape (4, 11). Raises :class:`~tail_common.errors.ConvergenceError`.
         """
         x = np.array(start, dtype=float)
         scale = 1.0 + float(np.max(np.abs(x)))
@@ -364,7 +371,7 @@ def _select(points: list[CoupledPoint], settle_tolerance: float) -> tuple[list, 
     return used, excluded
 
 
-def _first_order(used: list[CoupledPoint], models: Sequence[TailModel], k_max: float, confidence: float):
+def _first_order(used: list[CoupledPoint], models: Sequence[ClampedTailModel], k_max: float, confidence: float):
     """k from the modulation equations: closed-form equation error, then output error (module docstring)."""
     measured = [_real(p.amplitude_ue) for p in used]
 
@@ -401,7 +408,7 @@ def _first_order(used: list[CoupledPoint], models: Sequence[TailModel], k_max: f
     return closed, estimate
 
 
-def fit_coupling(points: Iterable[CoupledPoint], right: TailModel, left: TailModel, *, harmonics: int = 5,
+def fit_coupling(points: Iterable[CoupledPoint], right: ClampedTailModel, left: ClampedTailModel, *, harmonics: int = 5,
                  settle_tolerance: float = 2e-3, confidence: float = CONFIDENCE) -> CouplingFit:
     """Fit k to a coupled sweep given both tails' clamped-tail models; see the module docstring.
 
@@ -489,4 +496,3 @@ def fit_coupling(points: Iterable[CoupledPoint], right: TailModel, left: TailMod
         modes.append(delta_method_estimate(mode(z0), grad, joint, dof, confidence=confidence))
     return CouplingFit(estimate, natural, clamped, tuple(modes), first, closed, result.fun.reshape(-1, 4),
                        var_in / var_k if var_k > 0 else 0.0, tuple(used), tuple(excluded))
-

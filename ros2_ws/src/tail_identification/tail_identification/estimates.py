@@ -21,7 +21,8 @@ import dataclasses
 
 import numpy as np
 from scipy import stats
-from tail_plant_sim.config import ConfigError
+
+from tail_common.errors import ConfigError
 
 __all__ = ["Estimate", "least_squares_estimates", "delta_method_estimate", "jackknife_estimates", "CONFIDENCE"]
 
@@ -113,4 +114,3 @@ def jackknife_estimates(full: np.ndarray, leave_one_out: np.ndarray, *,
     spread = leave_one_out - leave_one_out.mean(axis=0)
     std = np.sqrt((n - 1) / n * np.sum(spread**2, axis=0))
     return [_interval(v, s, n - 1, confidence) for v, s in zip(np.asarray(full, dtype=float), std)]
-

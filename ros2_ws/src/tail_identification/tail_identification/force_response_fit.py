@@ -1,6 +1,6 @@
 """Nonlinear identification of one tail with the other clamped, from an amplitude sweep (ch. 2.4.3).
 
-Model (the plant's ODE, ``tail_plant_sim.model``, with the other tail clamped,
+Model (the plant's ODE, ``tail_model.model``, with the other tail clamped,
 so the coupling k (u1 - u2) only stiffens this one)::
 
     u'' + 2 mu u' + W^2 u + alpha u^3 + mq u'|u'| = eta u ab(t),   ab = F cos(Omega t),   W^2 = w_i^2 + k
@@ -94,13 +94,14 @@ from typing import Iterable
 
 import numpy as np
 from scipy import optimize
-from tail_plant_sim.config import ConfigError
-from tail_plant_sim.segments import Segment
-from tail_plant_sim.sensors import LowPassConfig, LowPassFilter
+
+from tail_common.acquisition import LowPassConfig, LowPassFilter
+from tail_common.errors import ConfigError
+from tail_common.segments import Segment
+from tail_common.signal_fits import harmonic_fit
 
 from .estimates import CONFIDENCE, Estimate, least_squares_estimates
 from .frf import check_not_clipped, sample_rate_hz
-from .response import harmonic_fit
 
 __all__ = [
     "PARAMETER_NAMES",

@@ -60,7 +60,8 @@ import dataclasses
 import math
 
 import numpy as np
-from tail_plant_sim.config import ConfigError
+
+from tail_common.errors import ConfigError
 
 __all__ = ["Hit", "ImpactFRF", "detect_hits", "exponential_window_decay_per_s", "impact_frf",
            "sample_rate_hz", "check_not_clipped", "CLIP_FRACTION"]
@@ -294,7 +295,7 @@ def impact_frf(t_s: np.ndarray, force: np.ndarray, response: np.ndarray, *, reco
         start = hit.onset_index - pre_n
         if hit.accepted and start < 0:
             hit = hits[i] = dataclasses.replace(hit, reason="record too short: the hit comes before the "
-                                                             f"{pretrigger_s:g} s pretrigger")
+                                                f"{pretrigger_s:g} s pretrigger")
         if hit.accepted:
             segment = response[start:start + record_n]
             if full_scale is not None and np.max(np.abs(segment)) >= CLIP_FRACTION * full_scale:

@@ -3,28 +3,29 @@
 ``ros2 run tail_identification identification_node`` (node ``identification``):
 
 * **Live**: it collects the rig's samples (strain, excitation force, base acceleration: a
-  :class:`~tail_identification.collector.SampleCollector`) and the excitation segments. When the
+  :class:`~tail_common.ros.collector.SampleCollector`) and the excitation segments. When the
   generator's progress (``/excitation/progress``) says ``"done"`` and every sample of the program has
   arrived, the collected record up to the program's end becomes one identification run
-  (:class:`~tail_identification.identification.IdentificationRun`) with the node's ``rig.*``
-  parameters -- the rig configuration the plant runs with (the same rig file or overrides; set
-  ``rig.clamped_tail`` to what the plant clamps, it can be changed between runs) -- and the
-  collection restarts for the next experiment (start it after the node has logged the run). A run
-  replaces an earlier one of the same kind.
+  (:class:`~tail_identification.pipeline.IdentificationRun`) with the rig description the plant
+  (or a bridge) published for that run on ``/rig/description`` -- its rate, acquisition filter, full
+  scale and clamped tail, which tell which experiment the run is -- and the collection restarts for
+  the next experiment (start it after the node has logged the run). A run replaces an earlier one of
+  the same kind.
 * **Bags**: with ``bags`` set (comma-separated paths), the runs are read from those bags instead
-  (:meth:`~tail_identification.identification.IdentificationRun.from_bag`).
+  (:meth:`~tail_identification.pipeline.IdentificationRun.from_bag`).
 * **When**: on the ``/identification/identify`` service (``std_srvs/Trigger``), and -- with
   ``identify_at_sweep_end`` -- after every live run once the runs the ``method`` needs are all there
   (``all``: both clamped tails and the coupled sweep).
-* **Result**: :func:`~tail_identification.identification.identify`; the parameter file
+* **Result**: :func:`~tail_identification.pipeline.identify`; the parameter file
   ``output_file`` (written atomically, loaded by the plant as is: ``model_file``), the report logged,
   and a JSON document on ``/identification/result`` (latched): ``{"ok": true, "method", "runs",
   "parameter_file", "parameters": {key: {"value", "low", "high", "std", "source"}}}``, or
   ``{"ok": false, "error": "..."}`` when the runs are refused (bad input: nothing is written).
 
-Choices where the issue is silent: the live rig configuration comes from the node's own ``rig.*``
-parameters (not read from the plant: a rig bridge has no simulator parameters to read); an
-identification the input refuses is published and logged as an error and leaves the node running.
+Choices: the live rig's facts come from its description, never from parameters of this node (the rig
+is their one owner; a bridge publishes the same description); an identification the input refuses is
+published and logged as an error and leaves the node running; a malformed segment, progress report or
+description is dropped, counted (``counters``) and logged, never fatal.
 """
 
 from __future__ import annotations
@@ -34,16 +35,27 @@ import json
 
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
-from tail_plant_sim.config import ConfigError, param, validate
-from tail_plant_sim.parameters import load_plant_parameters
-from tail_plant_sim.rig import RigConfig, load_rig_config
-from tail_plant_sim.ros_io import (IDENTIFICATION_RESULT_TOPIC, IDENTIFY_SERVICE, LATCHED_QOS, PROGRESS_TOPIC,
-                                   SEGMENTS_TOPIC, run_node)
-from tail_plant_sim.ros_params import config_from_node, declare_config, declare_value
-from tail_plant_sim.segments import decode
 
-from .collector import SampleCollector
-from .identification import METHODS, IdentificationRun, check_kinds, format_report, identify, write_parameter_file
+from tail_common.config import param, validate
+from tail_common.errors import ConfigError
+from tail_common.json_documents import decode_document
+from tail_common.parameters import load_plant_parameters
+from tail_common.rig_description import RigDescription
+from tail_common.ros.collector import SampleCollector
+from tail_common.ros.description import subscribe_rig_description
+from tail_common.ros.node_main import run_node
+from tail_common.ros.parameters import config_from_node, declare_config
+from tail_common.ros.qos import LATCHED_QOS
+from tail_common.segments import decode
+from tail_common.topics import (
+    IDENTIFICATION_RESULT_TOPIC,
+    IDENTIFY_SERVICE,
+    PROGRESS_SCHEMA,
+    PROGRESS_TOPIC,
+    SEGMENTS_TOPIC,
+)
+
+from .pipeline import METHODS, IdentificationRun, check_kinds, format_report, identify, write_parameter_file
 
 __all__ = ["IdentificationNodeSettings", "IdentificationNode", "main"]
 
@@ -53,7 +65,7 @@ POLL_PERIOD_S = 0.1
 
 @dataclasses.dataclass(frozen=True)
 class IdentificationNodeSettings:
-    """Parameters of the identification node (besides ``rig.*``, the live rig configuration)."""
+    """Parameters of the identification node."""
 
     method: str = param("all", description="identification method", choices=METHODS)
     bags: str = param("", description="comma-separated bags to identify from instead of live runs (empty = live)")
@@ -70,14 +82,15 @@ class IdentificationNode(SampleCollector):
 
     def __init__(self, **kwargs):
         super().__init__("identification", **kwargs)
-        rig_file = declare_value(self, "rig_file", "", "rig configuration file of the live runs; empty = defaults")
-        declare_config(self, "rig", load_rig_config(rig_file or None), read_only=False)
         declare_config(self, "", IdentificationNodeSettings())
         self.settings = config_from_node(self, "", IdentificationNodeSettings)
         self.runs: dict[str, IdentificationRun] = {}
         self.result: dict | None = None
         self._segments: dict = {}
         self._end_ns: int | None = None
+        self.rig: RigDescription | None = None
+        self.counters = {"bad_segments": 0, "bad_progress": 0, "bad_rig_descriptions": 0}
+        subscribe_rig_description(self, self._on_rig_description)
         self._publisher = self.create_publisher(String, IDENTIFICATION_RESULT_TOPIC, LATCHED_QOS)
         self.create_subscription(String, SEGMENTS_TOPIC, self._on_segment, LATCHED_QOS)
         self.create_subscription(String, PROGRESS_TOPIC, self._on_progress, LATCHED_QOS)
@@ -89,21 +102,41 @@ class IdentificationNode(SampleCollector):
                                f"{self.settings.output_file}")
 
     # -- live runs ----------------------------------------------------------------------------------------
+    def _on_rig_description(self, description: RigDescription | None, error: str | None) -> None:
+        if description is None:
+            self.counters["bad_rig_descriptions"] += 1
+            self.get_logger().error(f"rejected rig description: {error}")
+            return
+        if self.rig is None or description.session_id != self.rig.session_id:
+            self.get_logger().info(f"rig session {description.session_id}: {description.sample_rate_hz:g} Hz, "
+                                   f"clamped tail {description.clamped_tail}")
+        self.rig = description
+
     def _on_segment(self, msg: String) -> None:
-        seg = decode(msg.data)
+        try:
+            seg = decode(msg.data)
+        except ConfigError as err:
+            self.counters["bad_segments"] += 1
+            self.get_logger().error(f"rejected excitation segment: {err}")
+            return
         self._segments.setdefault(seg.index, seg)
 
     def _on_progress(self, msg: String) -> None:
-        progress = json.loads(msg.data)
-        if progress.get("done") and self._end_ns is None and self._segments:
+        try:
+            progress = decode_document(msg.data, PROGRESS_SCHEMA, "excitation progress")
+        except ConfigError as err:
+            self.counters["bad_progress"] += 1
+            self.get_logger().error(f"rejected excitation progress: {err}")
+            return
+        if progress.get("done") is True and self._end_ns is None and self._segments:
             self._end_ns = max(s.start_ns for s in self._segments.values())
 
     def _finish_run(self) -> None:
         """Once the finished program's samples are all in: store the run, restart the collection."""
-        if self._end_ns is None:
+        if self._end_ns is None or self.rig is None:
             return
-        rig = config_from_node(self, "rig", RigConfig)
-        if self.latest_ns < self._end_ns - round(1e9 / rig.sample_rate_hz):
+        rig = self.rig
+        if self.latest_ns < self._end_ns - rig.sample_period_ns:
             return
         record = self.record()
         program = record.t_ns < self._end_ns  # (samples after the program's end are not part of the run)

@@ -1,7 +1,7 @@
 """Linear modal parameters: half-power points, logarithmic decrement, rational-fraction fit, modal stiffness.
 
 What each estimator returns, and how it maps to the plant's ODE
-(``tail_plant_sim.model``; mass-normalised, strain u in ue, force in ue/s^2):
+(``tail_model.model``; mass-normalised, strain u in ue, force in ue/s^2):
 
 * A tail with the other **clamped** is one oscillator
   ``u'' + 2 mu u' + W^2 u + (nonlinear terms) = force`` with
@@ -60,11 +60,12 @@ import math
 
 import numpy as np
 from scipy import integrate, optimize
-from tail_plant_sim.config import ConfigError
+
+from tail_common.errors import ConfigError
+from tail_common.signal_fits import harmonic_fit
 
 from .estimates import CONFIDENCE, Estimate, jackknife_estimates, least_squares_estimates
 from .frf import ImpactFRF, check_not_clipped, impact_frf, sample_rate_hz
-from .response import harmonic_fit
 
 __all__ = [
     "HalfPower",
@@ -388,7 +389,7 @@ def free_decay(t_s: np.ndarray, signal: np.ndarray, frequency_hz: float, *, wind
 
     The record is cut into consecutive windows of ``window_periods`` periods
     (the dissertation used ten); each window's amplitude and phase come from
-    :func:`tail_identification.response.harmonic_fit` at the decay's
+    :func:`tail_common.signal_fits.harmonic_fit` at the decay's
     frequency (refined once from the phase drift). Then
 
     * the classic logarithmic decrement between consecutive windows;
@@ -463,7 +464,7 @@ def free_decay(t_s: np.ndarray, signal: np.ndarray, frequency_hz: float, *, wind
                                     bounds=([0.0, 0.0, 0.0], [np.inf, np.inf, np.inf]), method="trf",
                                     xtol=1e-15, ftol=1e-15, gtol=1e-15)
     (_, mu, c), _ = least_squares_estimates(result.x * scale, result.jac / scale, result.fun,
-                                               confidence=confidence)
+                                            confidence=confidence)
     # Phase: the decay oscillates at W - mu_e(a)^2 / (2 W) + kappa a^2 (mu_e = mu + c a, the damped-frequency
     # deficit of the amplitude-dependent damping, and the Duffing backbone), so with the envelope known
     # phi + int mu_e^2 / (2 W) = phi0 + (W - w_fit) tau + kappa int a^2 is linear in (phi0, W - w_fit, kappa).

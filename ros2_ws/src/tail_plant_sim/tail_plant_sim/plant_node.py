@@ -16,7 +16,6 @@ in time is held and counted as late.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -27,63 +26,21 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from .config import ConfigError, param, validate
-from .model import EscapeFault
-from .parameters import TAILS, PlantParameters, load_plant_parameters
-from .rig import RigConfig, RigSimulator, load_rig_config
-from .ros_io import (
-    BASE_ACCEL_TOPIC,
-    LATCHED_QOS,
-    LOCKSTEP_QOS,
-    SEGMENTS_TOPIC,
-    command_topic,
-    ns_from_stamp,
-    run_node,
-    stamp_from_ns,
-    strain_topic,
-)
-from .ros_params import config_from_node, declare_config, declare_value
-from .segments import decode
-from .sensors import STANDARD_GRAVITY_M_S2
+from tail_common.acquisition import STANDARD_GRAVITY_M_S2
+from tail_common.errors import ConfigError, EscapeFault
+from tail_common.parameters import TAILS, PlantParameters, load_plant_parameters
+from tail_common.ros.description import publish_rig_description
+from tail_common.ros.node_main import run_node
+from tail_common.ros.parameters import config_from_node, declare_config, declare_value
+from tail_common.ros.qos import LATCHED_QOS, LOCKSTEP_QOS
+from tail_common.ros.stamps import ns_from_stamp, stamp_from_ns
+from tail_common.segments import decode
+from tail_common.topics import BASE_ACCEL_TOPIC, SEGMENTS_TOPIC, command_topic, strain_topic
+from tail_model.rig import RigConfig, RigSimulator, describe, load_rig_config, new_session_id
 
-__all__ = ["PlantNodeSettings", "PlantSimulatorNode", "main"]
+from .settings import STATUS_NAME, PlantNodeSettings
 
-WAIT_CHOICES = ("both", "right", "left", "none")
-
-
-#: This node's status name on /diagnostics.
-STATUS_NAME = "plant_simulator: rig"
-
-@dataclasses.dataclass(frozen=True)
-class PlantNodeSettings:
-    """How the node drives the rig (as opposed to what the rig is: RigConfig)."""
-
-    mode: str = param("lockstep", description="lockstep (deterministic) or realtime (wall clock)",
-                      choices=("lockstep", "realtime"))
-    wait_for_controllers: str = param("both", description="tails whose commands the plant waits for",
-                                      choices=WAIT_CHOICES)
-    wait_for_excitation: bool = param(True, description="wait for the excitation generator's first segment")
-    min_strain_subscribers: int = param(
-        0, description="also wait until each strain topic has this many subscribers (e.g. recorders)", ge=0)
-    command_timeout_s: float = param(1.0, description="wall time before a missing answer is a timeout",
-                                     unit="s", gt=0.0)
-    resend_period_s: float = param(0.1, description="re-send an unanswered sample after this wall time",
-                                   unit="s", gt=0.0)
-    startup_timeout_s: float = param(10.0, description="wall time to wait for controllers and excitation at start",
-                                     unit="s", ge=0.0)
-    clock_period_samples: int = param(10, description="publish /clock every this many samples", ge=1)
-    duration_s: float = param(0.0, description="stop after this much rig time; 0 = run until stopped",
-                              unit="s", ge=0.0)
-    shutdown_when_done: bool = param(False, description="exit the process when the run ends or faults")
-    diagnostics_period_s: float = param(1.0, description="wall period of /diagnostics", unit="s", gt=0.0)
-
-    def __post_init__(self) -> None:
-        validate(self)
-
-    @property
-    def awaited_tails(self) -> tuple[str, ...]:
-        """Tails whose controller answers are awaited in lockstep."""
-        return {"both": TAILS, "none": ()}.get(self.wait_for_controllers, (self.wait_for_controllers,))
+__all__ = ["PlantSimulatorNode", "main"]
 
 
 class PlantSimulatorNode(Node):
@@ -94,6 +51,8 @@ class PlantSimulatorNode(Node):
         model_file = declare_value(self, "model_file", "", "plant parameter file; empty = the shipped identified set",
                                    read_only=True)
         rig_file = declare_value(self, "rig_file", "", "rig file; empty = the shipped rig.yaml", read_only=True)
+        session_id = declare_value(self, "session_id", "", "names this run of the rig in its description; "
+                                   "empty = a random one", read_only=True)
         declare_config(self, "model", load_plant_parameters(model_file or None))
         declare_config(self, "rig", load_rig_config(rig_file or None))
         declare_config(self, "", PlantNodeSettings())
@@ -101,6 +60,9 @@ class PlantSimulatorNode(Node):
         self.rig_config: RigConfig = config_from_node(self, "rig", RigConfig)
         self.settings: PlantNodeSettings = config_from_node(self, "", PlantNodeSettings)
         self.rig = RigSimulator(self.params, self.rig_config)
+        # The rig's facts (rate, acquisition filter, full scale, clamped tail, limits), latched for every node.
+        self.description = describe(self.rig_config, session_id or new_session_id())
+        self._description_pub = publish_rig_description(self, self.description)
         self._n_samples = int(round(self.settings.duration_s * self.rig_config.sample_rate_hz)) or None
 
         self._strain_pub = {t: self.create_publisher(JointState, strain_topic(t), LOCKSTEP_QOS) for t in TAILS}
@@ -411,4 +373,3 @@ def main(args=None) -> None:
 
 if __name__ == "__main__":
     main()
-

@@ -1,0 +1,1 @@
+"""Commands: each parses its command line, calls the package's API and prints."""

@@ -1,0 +1,536 @@
+"""Crash-safe rosbag2 writer: MCAP segments written with rosbags, fed from a bounded queue by a thread.
+
+ROS-free: the recorder node (:mod:`.bag_recorder`) only hands it serialized
+messages; benchmarks and tests drive it directly.
+
+Bag layout (rosbag2 version 9, MCAP storage: what Jazzy's ``ros2 bag record
+--max-bag-duration`` writes)::
+
+    <bag>/metadata.yaml                  rewritten atomically after every closed segment
+    <bag>/<bag>_0.mcap                   closed segments: complete, indexed MCAP files
+    <bag>/<bag>_1.mcap
+    <bag>/.open/<bag>_2/<bag>_2.mcap     the segment being written (moved up when it closes)
+
+Each segment is an ordinary rosbags ``Writer`` bag written in a staging
+directory; closing it writes the MCAP summary and footer, fsyncs it and moves
+the file up with an atomic rename, then ``metadata.yaml`` is replaced (temp
+file, fsync, rename) to list it. So at every instant ``metadata.yaml`` lists
+exactly the segments that are complete on disk.
+
+What a crash (SIGKILL, power loss) leaves: every closed segment, readable
+by rosbags, the ``mcap`` package and ``ros2 bag``, listed in metadata.yaml
+(whose ``custom_data`` still says ``"state": "recording"``); the open
+segment's partial file under ``.open/`` (rosbags keeps the current MCAP
+chunk in memory, so it holds at most the chunks already flushed, and no
+index) is listed nowhere and read by nobody. The loss is the open segment
+plus whatever was still queued: a segment is closed when its messages span
+``segment_duration_s`` of bag time or it has been open that long in wall
+time, whichever comes first, so at most about ``segment_duration_s`` of
+data is lost (the queue is empty in steady state; its depth is counted).
+
+Timestamps (the bag's log time, which players replay by):
+
+* ``timestamps="header"`` (default): a message whose type starts with a
+  ``std_msgs/Header`` (and ``rosgraph_msgs/Clock``) is logged at its own
+  stamp, read from the first 8 bytes of its CDR payload (no deserialization);
+  on the rig that is the sample time t_k, so the bag's time axis is rig time,
+  exact and deterministic. Any other message is logged at the latest stamp
+  seen before it (the rig time at which it arrived); messages that arrive
+  before any stamp wait for the first one. Types that start with a bare
+  ``builtin_interfaces/Time`` (ParameterEvent, Log) carry their node's clock,
+  often wall time, and are treated as unstamped.
+* ``timestamps="receive"``: the caller gives each message's receive time (the
+  recorder's clock, as ``ros2 bag record`` does); made strictly increasing
+  (by at most a few ns) so the order of equal times survives reading.
+
+The queue is a ``collections.deque`` bounded by ``queue_capacity``: ``put``
+never blocks and never waits for the disk; a message that finds the queue
+full is dropped and counted (``dropped``), which a healthy run never shows.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import json
+import math
+import os
+import pathlib
+import shutil
+import struct
+import threading
+import time
+from typing import Mapping, Sequence
+
+import yaml
+from rosbags.interfaces import Qos
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.metadata import dump_qos_v9
+from rosbags.typesys import Stores, get_typestore
+
+from tail_common.errors import BagError
+
+__all__ = [
+    "BagWriter",
+    "WriterStats",
+    "ROSBAG2_VERSION",
+    "OPEN_DIR",
+    "RECORDING_KEY",
+    "RECORDING_SCHEMA",
+    "TIMESTAMP_MODES",
+    "typestore",
+    "is_stamped_type",
+    "header_stamp_ns",
+    "segment_file_name",
+]
+
+ROSBAG2_VERSION = 9
+OPEN_DIR = ".open"
+#: custom_data key of the recording's own record (state, counters, settings), JSON.
+RECORDING_KEY = "tail_testbed.recording"
+RECORDING_SCHEMA = "tail_testbed_recording/1"
+TIMESTAMP_MODES = ("header", "receive")
+_STAMPED_FIRST_FIELDS = {"std_msgs/msg/Header"}
+_STAMPED_TYPES = {"rosgraph_msgs/msg/Clock"}
+#: Messages written per batch; after each batch the writer thread re-checks the wall-clock split and
+#: releases the GIL (``time.sleep(0)``), so a backlog never holds up an executor thread in the same
+#: process for more than a batch (by default Python would switch threads only every 5 ms).
+_BATCH = 50
+_IDLE_SLEEP_S = 0.002
+#: libyaml's emitter when PyYAML has it (about 10x faster; metadata.yaml is rewritten every segment).
+_YAML_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+
+
+_TYPESTORE = None
+
+
+def typestore():
+    """rosbags' ROS 2 Jazzy type store: message definitions and RIHS01 hashes of common_interfaces."""
+    global _TYPESTORE
+    if _TYPESTORE is None:
+        _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+    return _TYPESTORE
+
+
+def is_stamped_type(msgtype: str) -> bool:
+    """True if messages of ``msgtype`` start with a Header (or are a Clock): their stamp is the log time."""
+    if msgtype in _STAMPED_TYPES:
+        return True
+    fields = typestore().fielddefs.get(msgtype)
+    if not fields or not fields[1]:
+        return False
+    first_type = fields[1][0][1]
+    return first_type[1] in _STAMPED_FIRST_FIELDS
+
+
+def header_stamp_ns(data: bytes | memoryview) -> int | None:
+    """Stamp (ns) of a CDR message that starts with a Header or Time; None if it cannot be one.
+
+    CDR: 4 bytes of encapsulation (byte 1 is 1 for little endian), then
+    ``int32 sec`` and ``uint32 nanosec``.
+    """
+    if len(data) < 12:
+        return None
+    sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+    if sec < 0 or nanosec >= 1_000_000_000:
+        return None
+    return sec * 1_000_000_000 + nanosec
+
+
+def segment_file_name(bag_name: str, index: int) -> str:
+    """File name of segment ``index`` (rosbag2's split naming: ``<bag>_<index>.mcap``)."""
+    return f"{bag_name}_{index}.mcap"
+
+
+@dataclasses.dataclass
+class _Topic:
+    id: int
+    name: str
+    msgtype: str
+    offered_qos: tuple
+    type_hash: str
+    msgdef: str
+    stamped: bool
+    count: int = 0
+
+
+@dataclasses.dataclass
+class _Segment:
+    index: int
+    staging: pathlib.Path
+    writer: Writer
+    opened_wall: float
+    first_ns: int
+    connections: dict = dataclasses.field(default_factory=dict)
+    counts: collections.Counter = dataclasses.field(default_factory=collections.Counter)
+    min_ns: int = 2**63 - 1
+    max_ns: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class WriterStats:
+    """Counters of a writer: messages accepted, dropped (queue full), written to closed segments."""
+
+    received: int
+    dropped: int
+    written: int
+    segments: int
+    max_queue_depth: int
+
+
+class BagWriter:
+    """Writes a split MCAP rosbag2 bag from serialized messages; see the module docstring.
+
+    Parameters
+    ----------
+    path : bag directory to create; it must not exist (nothing is ever overwritten)
+    timestamps : ``"header"`` or ``"receive"`` (module docstring)
+    segment_duration_s : close a segment after this much bag time or wall time
+    queue_capacity : messages the queue holds before ``put`` drops (and counts)
+    custom_data : initial ``custom_data`` entries (string values)
+    ros_distro : ``ros_distro`` written to metadata.yaml
+    fsync : fsync closed segments and metadata (survives power loss, not only a crash)
+    """
+
+    def __init__(self, path: str | os.PathLike, *, timestamps: str = "header", segment_duration_s: float = 1.0,
+                 queue_capacity: int = 1_000_000, custom_data: Mapping[str, str] | None = None,
+                 ros_distro: str = "jazzy", fsync: bool = True):
+        self.path = pathlib.Path(path)
+        if timestamps not in TIMESTAMP_MODES:
+            raise BagError(f"timestamps = {timestamps!r}; accepted: {', '.join(TIMESTAMP_MODES)}")
+        if not (segment_duration_s > 0 and math.isfinite(segment_duration_s)):
+            raise BagError(f"segment_duration_s = {segment_duration_s!r} must be > 0")
+        if queue_capacity < 1:
+            raise BagError(f"queue_capacity = {queue_capacity!r} must be >= 1")
+        if self.path.exists():
+            raise BagError(f"bag {self.path} exists already; choose a new path (nothing was overwritten)")
+        try:
+            self.path.mkdir(parents=True)
+        except OSError as err:
+            raise BagError(f"cannot create bag {self.path}: {err.strerror or err}") from None
+        self.name = self.path.name
+        self.timestamps = timestamps
+        self.segment_duration_s = float(segment_duration_s)
+        self._segment_ns = int(round(segment_duration_s * 1e9))
+        self.queue_capacity = int(queue_capacity)
+        self.ros_distro = ros_distro
+        self._fsync = fsync
+        self._queue: collections.deque = collections.deque()
+        self._topics: dict[int, _Topic] = {}
+        self._topic_ids: dict[str, int] = {}
+        self._lock = threading.Lock()
+        self._custom: dict[str, str] = dict(custom_data or {})
+        self._metadata_dirty = False
+        self._files: list[dict] = []
+        self._segment: _Segment | None = None
+        self._next_index = 0
+        self._latest_ns: int | None = None
+        self._last_given_ns = -1
+        self._pending: list = []
+        self._accepting = True
+        self._closing = False
+        self._closed = False
+        self.received = 0
+        self.dropped = 0
+        self.written = 0
+        self.max_queue_depth = 0
+        #: True while a segment is being closed (a crash now also loses that segment).
+        self.closing = False
+        self.error: BaseException | None = None
+        self.wall_clock_start_ns = time.time_ns()
+        self.wall_clock_stop_ns: int | None = None
+        self._write_metadata("recording")
+        self._thread = threading.Thread(target=self._run, name=f"bag writer {self.name}", daemon=True)
+        self._thread.start()
+
+    # -- producer side (any thread, never blocks) ---------------------------------------------
+    def add_topic(self, name: str, msgtype: str, offered_qos: Sequence[Qos] = (), type_hash: str | None = None) -> int:
+        """Register a topic (once; its QoS is frozen from then on); returns the id ``put`` takes."""
+        with self._lock:
+            if name in self._topic_ids:
+                topic = self._topics[self._topic_ids[name]]
+                if topic.msgtype != msgtype:
+                    raise BagError(f"topic {name} is already recorded as {topic.msgtype}, not {msgtype}")
+                return topic.id
+            store = typestore()
+            if msgtype not in store.fielddefs:
+                raise BagError(f"topic {name}: type {msgtype} has no message definition in rosbags' Jazzy "
+                               "type store; it cannot be recorded")
+            msgdef, _ = store.generate_msgdef(msgtype, ros_version=2)
+            known_hash = store.hash_rihs01(msgtype)
+            if type_hash and type_hash != known_hash:
+                raise BagError(f"topic {name}: type {msgtype} has hash {type_hash} on the graph but {known_hash} "
+                               "in rosbags' Jazzy definitions; refusing to embed a mismatched definition")
+            topic = _Topic(len(self._topics) + 1, name, msgtype, tuple(offered_qos), known_hash, msgdef,
+                           is_stamped_type(msgtype))
+            self._topics[topic.id] = topic
+            self._topic_ids[name] = topic.id
+            self._metadata_dirty = True
+            return topic.id
+
+    def topic_id(self, name: str) -> int | None:
+        """Id of a registered topic, or None."""
+        return self._topic_ids.get(name)
+
+    def put(self, topic_id: int, data: bytes, t_ns: int | None = None) -> bool:
+        """Queue one serialized message; False (and counted as dropped) if the queue is full or closed.
+
+        ``t_ns`` is required with ``timestamps="receive"`` and ignored with ``"header"``.
+        """
+        queue = self._queue
+        depth = len(queue)
+        if depth >= self.queue_capacity or not self._accepting:
+            self.dropped += 1
+            return False
+        queue.append((topic_id, t_ns, data))
+        self.received += 1
+        if depth >= self.max_queue_depth:
+            self.max_queue_depth = depth + 1
+        return True
+
+    def set_custom_data(self, key: str, value: str) -> None:
+        """Set a ``custom_data`` entry; metadata.yaml is rewritten soon (and at every segment close)."""
+        if not isinstance(value, str):
+            raise BagError(f"custom_data {key!r} must be a string")
+        with self._lock:
+            self._custom[key] = value
+            self._metadata_dirty = True
+
+    @property
+    def latest_stamp_ns(self) -> int | None:
+        """Latest header stamp the writer thread has handled (``timestamps="header"``), or None."""
+        return self._latest_ns
+
+    @property
+    def open_segment_messages(self) -> int:
+        """Messages in the open segment (what a crash now would lose besides the queue)."""
+        seg = self._segment
+        return sum(seg.counts.values()) if seg is not None else 0
+
+    @property
+    def queue_depth(self) -> int:
+        """Messages waiting for the writer thread."""
+        return len(self._queue)
+
+    def stats(self) -> WriterStats:
+        """Current counters."""
+        return WriterStats(self.received, self.dropped, self.written, len(self._files), self.max_queue_depth)
+
+    def close(self) -> WriterStats:
+        """Stop accepting, write everything queued, close the last segment and the metadata (idempotent).
+
+        Raises :class:`BagError` if the writer thread failed (e.g. the disk is full).
+        """
+        if not self._closed:
+            self._accepting = False
+            self._closing = True
+            self._thread.join()
+            self._closed = True
+            if self.error is None:
+                self.wall_clock_stop_ns = time.time_ns()
+                try:
+                    self._write_metadata("closed")
+                    shutil.rmtree(self.path / OPEN_DIR, ignore_errors=True)
+                except OSError as err:
+                    self.error = err
+        if self.error is not None:
+            raise BagError(f"bag {self.path}: writing failed: {self.error}") from None
+        return self.stats()
+
+    # -- writer thread -------------------------------------------------------------------------
+    def _run(self) -> None:
+        try:
+            queue = self._queue
+            while True:
+                if queue:
+                    for _ in range(min(len(queue), _BATCH)):
+                        self._write(*queue.popleft())
+                    self._split_by_wall_clock()
+                    time.sleep(0)
+                    continue
+                if self._closing:
+                    break
+                self._split_by_wall_clock()
+                if self._metadata_dirty:
+                    self._write_metadata("recording")
+                time.sleep(_IDLE_SLEEP_S)
+            while queue:
+                self._write(*queue.popleft())
+            self._flush_pending(0)
+            self._close_segment()
+        except BaseException as err:  # reported by close() and the node's counters
+            self.error = err
+
+    def _write(self, topic_id: int, t_ns: int | None, data: bytes) -> None:
+        topic = self._topics[topic_id]
+        if self.timestamps == "receive":
+            t_ns = max(int(t_ns), self._last_given_ns + 1)
+            self._last_given_ns = t_ns
+        else:
+            stamp = header_stamp_ns(data) if topic.stamped else None
+            if stamp is None:
+                if self._latest_ns is None:
+                    self._pending.append((topic, data))
+                    return
+                t_ns = self._latest_ns
+            else:
+                if self._latest_ns is None:
+                    self._flush_pending(stamp)
+                t_ns = stamp
+                if self._latest_ns is None or stamp > self._latest_ns:
+                    self._latest_ns = stamp
+        self._append(topic, t_ns, data)
+
+    def _flush_pending(self, t_ns: int) -> None:
+        pending, self._pending = self._pending, []
+        for topic, data in pending:
+            self._append(topic, t_ns, data)
+
+    def _append(self, topic: _Topic, t_ns: int, data: bytes) -> None:
+        seg = self._segment
+        if seg is not None and t_ns - seg.first_ns >= self._segment_ns:
+            self._close_segment()
+            seg = None
+        if seg is None:
+            seg = self._open_segment(t_ns)
+        conn = seg.connections.get(topic.id)
+        if conn is None:
+            conn = seg.writer.add_connection(topic.name, topic.msgtype, msgdef=topic.msgdef, rihs01=topic.type_hash,
+                                             offered_qos_profiles=list(topic.offered_qos))
+            seg.connections[topic.id] = conn
+        seg.writer.write(conn, t_ns, data)
+        seg.counts[topic.id] += 1
+        if t_ns < seg.min_ns:
+            seg.min_ns = t_ns
+        if t_ns > seg.max_ns:
+            seg.max_ns = t_ns
+
+    def _split_by_wall_clock(self) -> None:
+        seg = self._segment
+        if seg is not None and time.monotonic() - seg.opened_wall >= self.segment_duration_s:
+            self._close_segment()
+
+    def _open_segment(self, first_ns: int) -> _Segment:
+        index = self._next_index
+        self._next_index += 1
+        stem = segment_file_name(self.name, index)[: -len(".mcap")]
+        staging = self.path / OPEN_DIR / stem
+        writer = Writer(staging, version=ROSBAG2_VERSION, storage_plugin=StoragePlugin.MCAP)
+        writer.open()
+        self._segment = _Segment(index, staging, writer, time.monotonic(), first_ns)
+        return self._segment
+
+    def _close_segment(self) -> None:
+        """Finish the open segment and list it; a crash inside this (the rosbags close, some ms) loses it too.
+
+        The file is moved up as soon as it is complete and fsynced before
+        metadata.yaml lists it, so metadata.yaml never names a file that a
+        power loss could leave incomplete.
+        """
+        seg, self._segment = self._segment, None
+        if seg is None:
+            return
+        self.closing = True
+        seg.writer.close()
+        name = segment_file_name(self.name, seg.index)
+        os.replace(seg.staging / name, self.path / name)
+        if self._fsync:
+            _fsync_file(self.path / name)
+        shutil.rmtree(seg.staging)
+        count = sum(seg.counts.values())
+        self._files.append({"path": name, "start_ns": seg.min_ns, "duration_ns": seg.max_ns - seg.min_ns,
+                            "message_count": count})
+        for topic_id, n in seg.counts.items():
+            self._topics[topic_id].count += n
+        self.written += count
+        self._write_metadata("recording")
+        self.closing = False
+
+    # -- metadata.yaml -------------------------------------------------------------------------
+    def _recording_record(self, state: str) -> str:
+        return json.dumps({
+            "schema": RECORDING_SCHEMA,
+            "state": state,
+            "timestamps": self.timestamps,
+            "segment_duration_s": self.segment_duration_s,
+            "queue_capacity": self.queue_capacity,
+            "received": self.received,
+            "dropped": self.dropped,
+            "written": self.written,
+            "max_queue_depth": self.max_queue_depth,
+            "closed_segments": len(self._files),
+            "wall_clock_start_ns": self.wall_clock_start_ns,
+            "wall_clock_stop_ns": self.wall_clock_stop_ns,
+        }, sort_keys=True)
+
+    def _write_metadata(self, state: str) -> None:
+        with self._lock:
+            topics = list(self._topics.values())
+            custom = dict(self._custom)
+            self._metadata_dirty = False
+        custom[RECORDING_KEY] = self._recording_record(state)
+        files = list(self._files)
+        if files:
+            start = min(f["start_ns"] for f in files)
+            end = max(f["start_ns"] + f["duration_ns"] for f in files)
+        else:
+            start = end = 0
+        info = {
+            "version": ROSBAG2_VERSION,
+            "storage_identifier": "mcap",
+            "duration": {"nanoseconds": end - start},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": sum(f["message_count"] for f in files),
+            "topics_with_message_count": [
+                {
+                    "topic_metadata": {
+                        "name": t.name,
+                        "type": t.msgtype,
+                        "serialization_format": "cdr",
+                        "offered_qos_profiles": dump_qos_v9(list(t.offered_qos)),
+                        "type_description_hash": t.type_hash,
+                    },
+                    "message_count": t.count,
+                }
+                for t in topics
+            ],
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [f["path"] for f in files],
+            "files": [
+                {
+                    "path": f["path"],
+                    "starting_time": {"nanoseconds_since_epoch": f["start_ns"]},
+                    "duration": {"nanoseconds": f["duration_ns"]},
+                    "message_count": f["message_count"],
+                }
+                for f in files
+            ],
+            "custom_data": custom,
+            "ros_distro": self.ros_distro,
+        }
+        text = yaml.dump({"rosbag2_bagfile_information": info}, Dumper=_YAML_DUMPER, sort_keys=False,
+                         default_flow_style=False)
+        target = self.path / "metadata.yaml"
+        tmp = self.path / "metadata.yaml.tmp"
+        with open(tmp, "w", encoding="utf-8") as handle:
+            handle.write(text)
+            if self._fsync:
+                handle.flush()
+                os.fsync(handle.fileno())
+        os.replace(tmp, target)
+        if self._fsync:
+            _fsync_dir(self.path)
+
+
+def _fsync_file(path: pathlib.Path) -> None:
+    with open(path, "rb") as handle:
+        os.fsync(handle.fileno())
+
+
+def _fsync_dir(path: pathlib.Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)

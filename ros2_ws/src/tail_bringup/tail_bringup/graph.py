@@ -1,0 +1,289 @@
+"""Bring up the rig's node graph: all nodes in one process, or each in its own process.
+
+``ros2 launch tail_identification rig.launch.py`` does the multi-process
+bring-up on a full ROS 2 install; ros2launch is not installable here, so
+:class:`ProcessGraph` starts the same installed executables with the same
+arguments itself, and :class:`InProcessGraph` composes the nodes in one
+executor (the default bring-up, and what the tests use; docs/node_graph.md).
+
+Both take the same description, a :class:`~tail_bringup.graph_spec.GraphSpec`
+(the plant, the excitation generator or none, each tail's controller or
+none), and start the same nodes with the same parameters (:func:`node_specs`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+import signal
+import subprocess
+import time
+from typing import Any, Callable, Mapping
+
+import rclpy
+from rclpy.parameter import Parameter
+
+from tail_common.ros.collector import SampleCollector
+from tail_common.ros.node_main import make_executor
+from tail_common.topics import tail_namespace
+from tail_controllers.controller_node import TailControllerNode
+from tail_excitation.generator_node import ExcitationGeneratorNode
+from tail_plant_sim.plant_node import PlantSimulatorNode
+
+from .graph_spec import GraphSpec
+
+__all__ = ["InProcessGraph", "ProcessGraph", "NodeSpec", "node_specs", "ros_args", "executable_path",
+           "local_collector"]
+
+
+def _overrides(params: Mapping[str, Any]) -> list[Parameter]:
+    return [Parameter(k, value=v) for k, v in params.items()]
+
+
+def _value_text(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_value_text(v) for v in value) + "]"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def ros_args(params: Mapping[str, Any], namespace: str | None = None, use_sim_time: bool = False) -> list[str]:
+    """Command-line ``--ros-args`` for an executable with these parameters."""
+    args = ["--ros-args"]
+    if namespace:
+        args += ["-r", f"__ns:={namespace}"]
+    if use_sim_time:
+        args += ["-p", "use_sim_time:=true"]
+    for k, v in params.items():
+        args += ["-p", f"{k}:={_value_text(v)}"]
+    return args
+
+
+class InProcessGraph:
+    """Plant, generator, controllers (and any extra nodes) in one executor, on a private context.
+
+    Parameters
+    ----------
+    spec : the graph (plant, generator or None, each tail's controller or None)
+    extra : factories ``f(context) -> Node`` for more nodes (a collector, a recorder)
+    domain_id : DDS domain; None = ROS_DOMAIN_ID of the environment
+    """
+
+    def __init__(self, spec: GraphSpec, extra: tuple = (), domain_id: int | None = None):
+        self.spec = spec
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.nodes = []
+        try:
+            params = {s.name: s.parameters for s in node_specs(spec)}
+            sim = [Parameter("use_sim_time", value=True)]
+            self.plant = PlantSimulatorNode(context=self.context,
+                                            parameter_overrides=_overrides(params["plant_simulator"]))
+            self.nodes.append(self.plant)
+            self.generator = None
+            if spec.generator is not None:
+                self.generator = ExcitationGeneratorNode(
+                    context=self.context, parameter_overrides=sim + _overrides(params["excitation_generator"]))
+                self.nodes.append(self.generator)
+            self.controllers = {}
+            for tail in spec.present_tails:
+                node = TailControllerNode(context=self.context, namespace=tail_namespace(tail),
+                                          parameter_overrides=sim + _overrides(params[f"{tail}_controller"]))
+                self.controllers[tail] = node
+                self.nodes.append(node)
+            self.extra = [factory(self.context) for factory in extra]
+            self.nodes.extend(self.extra)
+            self.executor = make_executor(self.context)
+            for node in self.nodes:
+                self.executor.add_node(node)
+        except BaseException:
+            self.close()
+            raise
+
+    def spin_once(self, timeout_sec: float = 0.05) -> None:
+        """Serve one round of callbacks; a configuration error a node met in a callback is raised here."""
+        self.executor.spin_once(timeout_sec=timeout_sec)
+        for node in self.nodes:
+            fatal = getattr(node, "fatal_error", None)
+            if fatal is not None:
+                raise fatal
+
+    def spin_until(self, condition: Callable[[], bool], timeout_s: float | None = None,
+                   stop_when_done: bool = True) -> bool:
+        """Spin until ``condition()`` (or, with ``stop_when_done``, the plant is done); False on timeout."""
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while not condition():
+            if stop_when_done and self.plant.done:
+                return condition()
+            if deadline is not None and time.monotonic() > deadline:
+                return False
+            self.spin_once()
+        return True
+
+    def close(self) -> None:
+        """Destroy every node and shut the private context down."""
+        executor = getattr(self, "executor", None)
+        if executor is not None:
+            executor.shutdown()
+        for node in reversed(self.nodes):
+            node.destroy_node()
+        self.nodes = []
+        if self.context.ok():
+            rclpy.shutdown(context=self.context)
+
+    def __enter__(self) -> "InProcessGraph":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+@contextlib.contextmanager
+def local_collector(domain_id: int | None = None):
+    """A :class:`SampleCollector` in this process, on its own context and executor: ``(collector, executor)``.
+
+    What records a :class:`ProcessGraph`'s run (spin the executor while the processes run); every
+    part is destroyed on exit.
+    """
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    collector = executor = None
+    try:
+        collector = SampleCollector(context=context)
+        executor = make_executor(context)
+        executor.add_node(collector)
+        yield collector, executor
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if collector is not None:
+            collector.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+def executable_path(package: str, executable: str) -> str:
+    """Installed path ``<prefix>/lib/<package>/<executable>`` found through the ament index."""
+    from ament_index_python.packages import get_package_prefix
+
+    path = os.path.join(get_package_prefix(package), "lib", package, executable)
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f"{path} is not an installed executable; build the workspace (scripts/setup.sh)")
+    return path
+
+
+@dataclasses.dataclass(frozen=True)
+class NodeSpec:
+    """One process of the graph: what ``ros2 run`` / a launch file would start."""
+
+    name: str
+    package: str
+    executable: str
+    namespace: str | None
+    parameters: dict
+    use_sim_time: bool
+
+
+def node_specs(spec: GraphSpec) -> list[NodeSpec]:
+    """The graph's processes in start order (controllers and generator first, the plant -- the clock -- last)."""
+    specs = [NodeSpec(f"{tail}_controller", "tail_controllers", "tail_controller", tail_namespace(tail),
+                      dict(spec.controllers[tail].parameters), True)
+             for tail in spec.present_tails]
+    generator = spec.generator_parameters()
+    if generator is not None:
+        # The program is held until the plant and every controller are matched to its segments (see
+        # tail_excitation.generator_node): discovery across processes can take seconds on a loaded machine.
+        generator = {"min_segment_subscribers": 1 + len(specs), **generator}
+        specs.append(NodeSpec("excitation_generator", "tail_excitation", "excitation_generator", None,
+                              generator, True))
+    specs.append(NodeSpec("plant_simulator", "tail_plant_sim", "plant_simulator", None, spec.plant.parameters(),
+                          False))
+    return specs
+
+
+class ProcessGraph:
+    """Each rig node in its own process, started from the installed executables.
+
+    Started processes are always stopped by :meth:`close` (SIGINT, then
+    SIGTERM, then SIGKILL), also when the graph is left by an exception.
+    """
+
+    def __init__(self, spec: GraphSpec, env: Mapping[str, str] | None = None, log_dir: str | None = None):
+        self.spec = spec
+        self.env = dict(os.environ if env is None else env)
+        self.log_dir = log_dir
+        self.processes: dict[str, subprocess.Popen] = {}
+        self._logs: list = []
+        try:
+            for node in node_specs(spec):
+                self._start(node.name, node.package, node.executable,
+                            ros_args(node.parameters, node.namespace, node.use_sim_time))
+        except BaseException:
+            self.close()
+            raise
+
+    def _start(self, name: str, package: str, executable: str, args: list[str]) -> None:
+        out = subprocess.DEVNULL
+        if self.log_dir:
+            os.makedirs(self.log_dir, exist_ok=True)
+            out = open(os.path.join(self.log_dir, f"{name}.log"), "wb")
+            self._logs.append(out)
+        self.processes[name] = subprocess.Popen([executable_path(package, executable), *args], env=self.env,
+                                                stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+
+    def spin_until_plant_exits(self, executor, timeout_s: float, linger_s: float = 1.0) -> int | None:
+        """Spin ``executor`` (this process's own nodes, e.g. a collector) until the plant process exits.
+
+        Then keeps spinning ``linger_s`` so that the last messages arrive. Returns the plant's exit
+        code, None if it is still running after ``timeout_s``.
+        """
+        plant = self.processes["plant_simulator"]
+        deadline = time.monotonic() + timeout_s
+        while plant.poll() is None and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        end = time.monotonic() + linger_s
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        return plant.poll()
+
+    def wait_plant(self, timeout_s: float) -> int | None:
+        """Wait for the plant process to exit (it does with ``shutdown_when_done``); its exit code."""
+        try:
+            return self.processes["plant_simulator"].wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def close(self, grace_s: float = 5.0) -> dict[str, int]:
+        """Stop every process; returns their exit codes."""
+        codes = {}
+        for name, proc in self.processes.items():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            deadline = time.monotonic() + grace_s
+            for proc in self.processes.values():
+                try:
+                    proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+            alive = [p for p in self.processes.values() if p.poll() is None]
+            if not alive:
+                break
+            for proc in alive:
+                proc.send_signal(sig)
+        for name, proc in self.processes.items():
+            codes[name] = proc.wait()
+        self.processes = {}
+        for log in self._logs:
+            log.close()
+        self._logs = []
+        return codes
+
+    def __enter__(self) -> "ProcessGraph":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

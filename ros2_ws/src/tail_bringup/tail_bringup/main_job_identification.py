@@ -1,0 +1,95 @@
+"""The main job's identification part: record the identification experiments as bags, identify, report.
+
+``spec`` is the main job's :class:`~tail_bringup.main_job.MainJobSpec` (seed, processes, bag folder).
+
+After its open- and closed-loop runs the main job runs the three experiments of
+:func:`~tail_identification.plan.identification_plan` (each clamped tail's amplitude
+sweep and free decay, the coupled sweep) through the node graph, each recorded as a bag under
+``--bag-dir``, identifies the plant parameters from those bags
+(:func:`~tail_identification.pipeline.identify_bags`), re-runs the coupled sweep on the rig
+simulator with the identified parameters, writes ``identified_plant_parameters.yaml`` (the plant loads
+it as is: ``model_file``) and prints the table parameter / true / identified +/- interval / error.
+
+Choices where the dissertation is silent:
+
+* The experiment design's prior and the "true" column are the plant's own parameter set (the shipped
+  identified set; the true values are read back from each bag's metadata).
+* The runs are lockstep with zero-law controllers, not free-running (``wait_for_controllers:=none``):
+  free-running at 500 Hz, the recorder lost about a fifth of the samples of a 140 s run, both in one
+  process and with the recorder in its own process (measured while writing this; the identification
+  refuses such a bag, :class:`~tail_identification.pipeline.IdentificationRun`); lockstep cannot
+  lose one.
+* ``--skip-identification`` leaves the part out.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import time
+
+from tail_common.errors import ConfigError
+from tail_common.parameters import TAILS, load_plant_parameters
+from tail_excitation.generator_settings import GeneratorSettings
+from tail_excitation.programs import write_program
+from tail_identification.pipeline import (
+    format_report,
+    identify_bags,
+    report_rows,
+    reproduce_response,
+    write_parameter_file,
+)
+from tail_identification.plan import PlanSettings, identification_plan
+
+from .graph_spec import ControllerSpec, GraphSpec, PlantSpec
+from .recorded_run import Recording, record_run
+
+__all__ = ["run_identification", "print_identification"]
+
+PARAMETER_FILE = "identified_plant_parameters.yaml"
+
+
+def run_identification(spec, out: pathlib.Path) -> dict:
+    """Record the plan's experiments, identify from the bags, write the parameter file; the summary's part."""
+    wall0 = time.monotonic()
+    params = load_plant_parameters()
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    bags, walls = [], {}
+    for experiment in identification_plan(params, PlanSettings(seed=spec.seed)):
+        program_file = out / f"identification_{experiment.name}_program.yaml"
+        write_program(program_file, experiment.program)
+        bag = pathlib.Path(spec.bag_dir) / f"main_job_identification_{experiment.name}_{stamp}"
+        # Zero-law controllers: open loop, and they take the plan's rate from the rig's description.
+        graph = GraphSpec(PlantSpec.from_parameters(experiment.rig), GeneratorSettings(program_file=str(program_file)),
+                          {t: ControllerSpec({"law": "zero"}) for t in TAILS})
+        run = record_run(graph, Recording(bag, experiment.duration_s, processes=spec.processes,
+                                          log_dir=out / f"logs_identification_{experiment.name}"),
+                         domain_id=spec.ros_domain_id)
+        if run.fault:
+            raise ConfigError(f"identification experiment {experiment.name} faulted: {run.fault}")
+        bags.append(bag)
+        walls[experiment.name] = run.wall_s
+    ident, runs = identify_bags(bags)
+    true = runs[0].true_parameters
+    coupled = next(r for r in runs if r.kind == "coupled")
+    comparison = reproduce_response(coupled, ident.parameters)
+    write_parameter_file(out / PARAMETER_FILE, ident)
+    rows = [{"parameter": r["parameter"], "unit": r["unit"], "true": r["true"], "identified": r["estimate"].value,
+             "low": r["estimate"].low, "high": r["estimate"].high, "relative_error": r["error"],
+             "in_interval": r["contains"], "source": r["source"]} for r in report_rows(ident, true)]
+    return {"bags": [str(b) for b in bags], "parameter_file": str(out / PARAMETER_FILE), "parameters": rows,
+            "report": format_report(ident, true),
+            "response_check": {"worst_relative_error": comparison.worst_relative_error,
+                               "steps": len(comparison.force_g)},
+            "run_wall_time_s": walls, "wall_time_s": time.monotonic() - wall0}
+
+
+def print_identification(part: dict) -> None:
+    """Print the identification part of the summary."""
+    print(f"identification from the job's own bags ({len(part['bags'])} experiments, "
+          f"{part['wall_time_s']:.1f} s wall): clamped sweeps + free decays, coupled sweep")
+    for line in part["report"].splitlines():
+        print(f"  {line}")
+    check = part["response_check"]
+    print(f"  the identified parameters reproduce the measured coupled response curve: largest amplitude error "
+          f"{100 * check['worst_relative_error']:.3f} % over {check['steps']} steps")
+    print(f"  wrote {part['parameter_file']} (plant model_file)")

@@ -1,0 +1,346 @@
+"""Run the rig's node graph while a recorder writes everything into a bag: what the runner and main job share.
+
+:func:`record_run` brings the graph up (all in one process, or each node in
+its own process, like :class:`~tail_bringup.graph.InProcessGraph` /
+:class:`~tail_bringup.graph.ProcessGraph`) with a
+:class:`~tail_bags.recorder.BagRecorderNode` recording the rig
+topics into ``bag_path``, runs it for ``duration_s`` of rig time (or until
+``stop(collector)``), stops the recording cleanly and returns; the caller
+then builds its report from the bag with :func:`~tail_bags.reader.read_bag`.
+
+* In-process the recorder shares the executor: it gets every node's
+  parameters directly before the first sample, so the bag's metadata is
+  complete and deterministic.
+* With ``processes`` the recorder is the installed ``bag_recorder``
+  executable, started -- and waited for, until its subscriptions are on the
+  graph -- before any rig node exists, and stopped with SIGINT (its clean
+  stop); it reads the nodes' parameters through their parameter services.
+  The plant does not exit when its run ends: the run's end is its
+  ``/diagnostics`` state (``done`` or ``faulted``, with the number of
+  samples it published), then the recorder is asked (``~/status``) until it
+  holds every graph node's parameters and has received every sample and
+  command, and only then is the graph stopped. Otherwise, on a loaded
+  machine, a short run could end before the recorder reached a node's
+  parameter services (the bag would lack its parameters), and a recorder
+  lagging behind would lose the samples still unacknowledged when their
+  publisher's process exits. A recorder that is not there within
+  ``CATCH_UP_WAIT_S`` is an error naming what it lacks.
+  The order matters: discovery is two one-way handshakes, and a plant that
+  already sees a late recorder's subscription may publish before the
+  recorder has matched the plant's publisher, and those first samples would
+  be lost to it.
+* The plant waits at start until every strain topic has all its
+  subscribers (controller, recorder, collector) -- ``min_strain_subscribers``
+  -- so the bag starts at sample 0.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import time
+from typing import Any, Callable, Mapping
+
+from tail_bags.recorder import BagRecorderNode, RecorderSettings, node_parameters, spin_until_quiet
+from tail_bags.writer import WriterStats
+from tail_common.config import from_mapping, to_mapping
+from tail_common.errors import BagError
+from tail_common.parameters import TAILS
+from tail_common.ros.collector import SampleCollector
+from tail_common.ros.stamps import ns_from_stamp
+from tail_common.topics import BASE_ACCEL_TOPIC, PROGRESS_TOPIC, command_topic, strain_topic
+
+from .graph import InProcessGraph, ProcessGraph, executable_path, node_specs, ros_args
+from .graph_spec import GraphSpec
+
+__all__ = ["Recording", "RecordedRun", "record_run", "start_recorder_process", "wait_for_recorder"]
+
+#: A recorder that has not seen a message for this long (wall s) after the plant finished has everything.
+QUIET_S = 0.3
+#: Wall time (s) the recorder may take, after the run, to hold every node's parameters and every sample.
+CATCH_UP_WAIT_S = 30.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Recording:
+    """How a run is recorded: the bag, how long, where the nodes run, what goes into the metadata.
+
+    Attributes
+    ----------
+    bag_path : bag to create (must not exist)
+    duration_s : rig time to run (the plant's ``duration_s``)
+    processes : each node in its own process (the installed executables), else all in one executor
+    collect : also run a live SampleCollector, handed to ``record_run``'s ``stop``
+    recorder : recorder settings other than the bag path (``segment_duration_s``, ...), checked
+    experiment : a document stored in the metadata (in-process); across processes use ``experiment_file``
+    experiment_file : a YAML file the recorder stores in the metadata
+    log_dir : folder for the processes' logs (None: no logs)
+    timeout_s : wall-clock limit of the run (None = none)
+    """
+
+    bag_path: pathlib.Path
+    duration_s: float
+    processes: bool = False
+    collect: bool = False
+    recorder: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    experiment: Mapping[str, Any] | None = None
+    experiment_file: str | None = None
+    log_dir: pathlib.Path | None = None
+    timeout_s: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "bag_path", pathlib.Path(self.bag_path))
+        if self.log_dir is not None:
+            object.__setattr__(self, "log_dir", pathlib.Path(self.log_dir))
+        if not self.duration_s > 0:
+            raise BagError(f"recording duration_s = {self.duration_s!r} must be > 0 s")
+        self.recorder_settings()  # checked now
+
+    def recorder_settings(self) -> RecorderSettings:
+        """The recorder's settings for this recording (bag path and experiment file filled in)."""
+        params = {**self.recorder, "output": str(self.bag_path)}
+        if self.experiment_file:
+            params["experiment_file"] = str(self.experiment_file)
+        return from_mapping(RecorderSettings, params, where="recorder", require_all=False)
+
+    def recorder_parameters(self) -> dict[str, Any]:
+        """The recorder node's ROS parameters (what differs from its defaults)."""
+        defaults = to_mapping(RecorderSettings())
+        return {k: v for k, v in to_mapping(self.recorder_settings()).items() if v != defaults[k]}
+
+
+@dataclasses.dataclass(frozen=True)
+class RecordedRun:
+    """Outcome of :func:`record_run`; the data are in the bag."""
+
+    bag_path: pathlib.Path
+    rig_time_s: float
+    wall_s: float
+    fault: str | None
+    stats: WriterStats | None
+    stopped_early: bool
+
+
+def _subscribers_per_strain_topic(spec: GraphSpec, collect: bool) -> int:
+    """Subscribers every strain topic must have before the plant starts: recorder, collector, controller."""
+    return 1 + int(collect) + int(len(spec.present_tails) == len(TAILS))
+
+
+def record_run(graph: GraphSpec, recording: Recording, *, domain_id: int | None = None,
+               stop: Callable[[SampleCollector | None], bool] | None = None,
+               progress: Callable[[float], None] | None = None, progress_period_s: float = 0.5) -> RecordedRun:
+    """Run ``graph`` for ``recording.duration_s`` of rig time, recording it into its bag (module docstring).
+
+    Parameters
+    ----------
+    graph : the rig's nodes
+    recording : the bag, the duration, where the nodes run, the metadata
+    domain_id : DDS domain (None = the environment's ROS_DOMAIN_ID)
+    stop : ``stop(collector)`` -> True ends the run early (checked while spinning)
+    progress : called with the rig time (s) every ``progress_period_s`` of wall time
+    """
+    if recording.bag_path.exists():
+        raise BagError(f"bag {recording.bag_path} exists already; choose a new path (nothing was overwritten)")
+    graph = graph.with_plant(duration_s=float(recording.duration_s),
+                             min_strain_subscribers=_subscribers_per_strain_topic(graph, recording.collect))
+    runner = _run_processes if recording.processes else _run_in_process
+    return runner(graph, recording, domain_id=domain_id, stop=stop, tick=_Ticker(progress, progress_period_s))
+
+
+class _Ticker:
+    """Calls ``progress(rig_time_s)`` at most every ``period_s`` of wall time."""
+
+    def __init__(self, progress, period_s: float):
+        self.progress = progress
+        self.period_s = period_s
+        self.next = 0.0
+
+    def __call__(self, rig_time_s: float, force: bool = False) -> None:
+        now = time.monotonic()
+        if self.progress is not None and (force or now >= self.next):
+            self.next = now + self.period_s
+            self.progress(rig_time_s)
+
+
+def _run_in_process(graph: GraphSpec, recording: Recording, *, domain_id, stop, tick) -> RecordedRun:
+    from rclpy.parameter import Parameter
+
+    collect, timeout_s = recording.collect, recording.timeout_s
+    overrides = [Parameter(k, value=v) for k, v in recording.recorder_parameters().items()]
+    extra = [lambda c: BagRecorderNode(context=c, parameter_overrides=overrides)]
+    if collect:
+        extra.append(lambda c: SampleCollector(context=c))
+    wall0 = time.monotonic()
+    deadline = None if timeout_s is None else wall0 + timeout_s
+    with InProcessGraph(graph, extra=tuple(extra), domain_id=domain_id) as graph:
+        rec = graph.extra[0]
+        collector = graph.extra[1] if collect else None
+        for node in graph.nodes:
+            if node is not rec:
+                rec.add_node_parameters(node.get_fully_qualified_name(), node_parameters(node), "direct")
+        if recording.experiment is not None:
+            rec.set_experiment(recording.experiment)
+        stopped = False
+        while not graph.plant.done:
+            graph.spin_once()
+            tick(graph.plant.rig.t_s)
+            if stop is not None and stop(collector):
+                stopped = True
+                break
+            if deadline is not None and time.monotonic() > deadline:
+                raise TimeoutError(f"the run did not finish within {timeout_s:g} s of wall time")
+        tick(graph.plant.rig.t_s, force=True)
+        spin_until_quiet(graph.executor, rec, QUIET_S, 10.0)
+        stats = rec.close()
+        fault = str(graph.plant.fault) if graph.plant.fault else None
+        rig_time_s = graph.plant.rig.t_s
+    return RecordedRun(recording.bag_path, rig_time_s, time.monotonic() - wall0, fault, stats, stopped)
+
+
+def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, tick) -> RecordedRun:
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock as ClockMsg
+
+    from tail_common.ros.node_main import make_executor
+    from tail_plant_sim.settings import STATUS_NAME as PLANT_STATUS_NAME
+
+    env = dict(os.environ)
+    if domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(domain_id)
+    collect, timeout_s, log_dir = recording.collect, recording.timeout_s, recording.log_dir
+    bag_path = recording.bag_path
+    if log_dir:
+        log_dir.mkdir(parents=True, exist_ok=True)
+    graph = graph.with_plant(shutdown_when_done=False)
+    graph_nodes = {(spec.namespace or "") + "/" + spec.executable for spec in node_specs(graph)}
+    wall0 = time.monotonic()
+    deadline = None if timeout_s is None else wall0 + timeout_s
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    monitor = SampleCollector(context=context) if collect else Node("experiment_monitor", context=context)
+    rig_time = [0.0]
+    monitor.create_subscription(ClockMsg, "/clock", lambda m: rig_time.__setitem__(0, ns_from_stamp(m.clock) * 1e-9),
+                                10)
+    plant_end: dict[str, str] = {}  # the plant's diagnostics values once its state is done or faulted
+
+    def on_diagnostics(msg) -> None:
+        for status in msg.status:
+            values = {v.key: v.value for v in status.values}
+            if status.name == PLANT_STATUS_NAME and values.get("state") in ("done", "faulted") and not plant_end:
+                plant_end.update(values, message=status.message)
+
+    monitor.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
+    executor = make_executor(context)
+    executor.add_node(monitor)
+    log = open(log_dir / "bag_recorder.log", "wb") if log_dir else subprocess.DEVNULL
+    recorder = start_recorder_process(recording.recorder_parameters(), env, log)
+    stopped = False
+    fault = None
+    try:
+        wait_for_recorder(monitor, executor, recorder, 30.0)
+        with ProcessGraph(graph, env=env, log_dir=str(log_dir) if log_dir else None) as processes:
+            plant_proc = processes.processes["plant_simulator"]
+            while not plant_end and plant_proc.poll() is None:
+                executor.spin_once(timeout_sec=0.05)
+                tick(rig_time[0])
+                if stop is not None and stop(monitor if collect else None):
+                    stopped = True
+                    break
+                if deadline is not None and time.monotonic() > deadline:
+                    raise TimeoutError(f"the run did not finish within {timeout_s:g} s of wall time")
+            if plant_proc.poll() is not None:
+                raise BagError(f"plant_simulator exited with code {plant_proc.returncode} during the run"
+                               + (f"; see {log_dir / 'plant_simulator.log'}" if log_dir else ""))
+            if plant_end.get("state") == "faulted":
+                fault = f"the plant faulted: {plant_end['message']}"
+            tick(rig_time[0], force=True)
+            samples = int(plant_end.get("sample", 0))
+            topics = [strain_topic(t) for t in TAILS] + [BASE_ACCEL_TOPIC] + [
+                command_topic(t) for t in graph.present_tails]
+            _wait_for_recorder_to_catch_up(monitor, executor, recorder, graph_nodes,
+                                           {topic: samples for topic in topics}, CATCH_UP_WAIT_S)
+            # Let the recorder take the last messages before the graph goes away.
+            time.sleep(QUIET_S)
+        recorder.send_signal(signal.SIGINT)
+        code = recorder.wait(timeout=30.0)
+        if code != 0:
+            raise BagError(f"bag_recorder exited with code {code} while closing {bag_path}"
+                           + (f"; see {log_dir / 'bag_recorder.log'}" if log_dir else ""))
+    finally:
+        if recorder.poll() is None:
+            recorder.kill()
+            recorder.wait()
+        if log is not subprocess.DEVNULL:
+            log.close()
+        executor.shutdown()
+        monitor.destroy_node()
+        rclpy.shutdown(context=context)
+    return RecordedRun(bag_path, rig_time[0], time.monotonic() - wall0, fault, None, stopped)
+
+
+def _wait_for_recorder_to_catch_up(node, executor, process: subprocess.Popen, fqns: set[str],
+                                   counts: Mapping[str, int], timeout_s: float) -> None:
+    """Ask the recorder process (``/bag_recorder/status``) until it has every node's parameters and message.
+
+    Every node in ``fqns``, and at least ``counts[topic]`` messages on each topic.
+    """
+    from std_srvs.srv import Trigger
+
+    client = node.create_client(Trigger, "/bag_recorder/status")
+    deadline = time.monotonic() + timeout_s
+    missing = set(fqns) | set(counts)
+    try:
+        while time.monotonic() < deadline:
+            if process.poll() is not None:
+                raise BagError(f"bag_recorder exited with code {process.returncode} before it had every "
+                               "node's parameters")
+            if client.service_is_ready():
+                future = client.call_async(Trigger.Request())
+                while not future.done() and time.monotonic() < deadline:
+                    executor.spin_once(timeout_sec=0.05)
+                if future.done():
+                    status = json.loads(future.result().message)
+                    received = status.get("topics", {})
+                    missing = (fqns - set(status.get("nodes", ()))) | {
+                        f"{topic} ({received.get(topic, 0)} of {n} messages)" for topic, n in counts.items()
+                        if received.get(topic, 0) < n}
+                    if not missing:
+                        return
+            end = time.monotonic() + 0.2
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.05)
+    finally:
+        node.destroy_client(client)
+    raise BagError(f"bag_recorder did not get {', '.join(sorted(missing))} within {timeout_s:g} s of the run's end "
+                   "(node parameters or messages): the bag would be incomplete")
+
+
+def start_recorder_process(params: Mapping[str, Any], env: Mapping[str, str], output=subprocess.DEVNULL,
+                           name: str | None = None) -> subprocess.Popen:
+    """Start the installed ``bag_recorder`` with these parameters (and node name), in its own session."""
+    args = ros_args(params)
+    if name:
+        args[1:1] = ["-r", f"__node:={name}"]
+    return subprocess.Popen([executable_path("tail_bags", "bag_recorder"), *args], env=dict(env),
+                            stdout=output, stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def wait_for_recorder(node, executor, process: subprocess.Popen, timeout_s: float) -> None:
+    """Spin ``node``'s executor until a recorder's subscriptions are on the graph; BagError if it exits first.
+
+    The recorder subscribes the rig topics in order, ``/excitation/progress`` and ``/diagnostics`` among
+    the last, which nothing else on the rig subscribes.
+    """
+    deadline = time.monotonic() + timeout_s
+    while node.count_subscribers(PROGRESS_TOPIC) < 1 or node.count_subscribers("/diagnostics") < 1:
+        if process.poll() is not None:
+            raise BagError(f"bag_recorder exited with code {process.returncode} at start (bad parameters or bag path?)")
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"bag_recorder did not subscribe within {timeout_s:g} s")
+        executor.spin_once(timeout_sec=0.05)

@@ -1,0 +1,44 @@
+"""The README's generated sections match the code, and its two set-up commands are what CI runs."""
+
+import subprocess
+import sys
+
+from tail_common.testing import repository_root
+
+ROOT = repository_root()
+
+
+def test_node_reference_in_readme_is_current():
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import node_reference
+
+    body = (ROOT / "README.md").read_text()
+    start = body.index(node_reference.BEGIN) + len(node_reference.BEGIN)
+    end = body.index(node_reference.END)
+    assert body[start:end].strip() == node_reference.reference().strip(), (
+        "README node reference is stale: run python scripts/node_reference.py --write")
+
+
+def test_readme_opens_with_the_two_commands_and_ci_runs_the_test_command():
+    lines = (ROOT / "README.md").read_text().splitlines()
+    block = lines[lines.index("```bash") + 1: lines.index("```bash") + 3]
+    assert block[0].startswith("bash scripts/run_main_job.sh")
+    assert block[1].startswith("bash scripts/run_tests.sh")
+    assert "scripts/run_tests.sh" in (ROOT / ".ci" / "run").read_text()
+
+
+def test_launch_file_and_process_graph_start_the_same_processes():
+    from tail_bringup.graph import node_specs
+    from tail_bringup.graph_spec import GraphSpec
+
+    specs = node_specs(GraphSpec.from_parameters({"duration_s": 1.0}, {"program_file": "p.yaml"},
+                                                 {"right": {"law": "zero"}, "left": None}))
+    assert [(s.package, s.executable, s.namespace) for s in specs] == [
+        ("tail_controllers", "tail_controller", "/right_tail"),
+        ("tail_excitation", "excitation_generator", None),
+        ("tail_plant_sim", "plant_simulator", None),  # the clock starts last
+    ]
+    assert [s.use_sim_time for s in specs] == [True, True, False]
+    launch_file = ROOT / "ros2_ws" / "src" / "tail_bringup" / "launch" / "rig.launch.py"
+    assert "node_specs(" in launch_file.read_text()
+    subprocess.run([sys.executable, "-m", "py_compile", str(launch_file)], check=True)

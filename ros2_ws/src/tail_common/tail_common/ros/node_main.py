@@ -1,0 +1,153 @@
+"""The standard ``main()`` of every executable, the executor and the spin (after ros2/demo_nodes_py)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Callable
+
+__all__ = ["run_node", "make_executor", "spin_until_shutdown", "wait_for_delivery", "DELIVERY_WAIT_S"]
+
+
+def make_executor(context=None):
+    """The executor every process of the graph uses.
+
+    rclpy's C++ ``EventsExecutor`` (``rclpy.experimental``): on this rig it
+    carries 3-5x the messages per second of the ``SingleThreadedExecutor``,
+    whose wait-set rebuild per callback dominates a lockstep loop (measured by
+    ``benchmarks/lockstep_rtf.py``). It supports no guard conditions, and its
+    ``spin()`` ignores Ctrl-C in this rclpy release, so nodes use neither and
+    processes spin with :func:`spin_until_shutdown`. ``TAIL_EXECUTOR=single``
+    selects the standard executor instead.
+    """
+    import os
+
+    import rclpy
+
+    if os.environ.get("TAIL_EXECUTOR", "events") == "single":
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor(context=context)
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor(context=context or rclpy.get_default_context())
+
+
+#: How long a process that ends its own run waits for its reliable subscribers to acknowledge the
+#: samples still in flight before it destroys its publishers (seconds).
+DELIVERY_WAIT_S = 5.0
+
+#: How long an exception in the spin may wait for a signal's shutdown of the context to show (seconds).
+SIGNAL_SHUTDOWN_GRACE_S = 2.0
+
+
+def wait_for_delivery(node, timeout_s: float = DELIVERY_WAIT_S) -> bool:
+    """Block until every reliable publisher of ``node`` has its samples acknowledged, or ``timeout_s``.
+
+    Reliable delivery repairs a lost or dropped UDP packet from the writer's
+    history once the reader asks for it (heartbeat / negative acknowledgement),
+    so a process that exits as soon as it published its last sample can take
+    the tail of the run with it: a subscriber the lockstep does
+    not wait for (a bag recorder, a test's collector) then misses the last few
+    milliseconds. Returns False when some subscriber did not acknowledge in time.
+    """
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + timeout_s
+    delivered = True
+    for publisher in list(node.publishers):
+        left = max(deadline - time.monotonic(), 0.0)
+        delivered = publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))) and delivered
+    return delivered
+
+
+def _shutdown_requested(context=None, grace_s: float = SIGNAL_SHUTDOWN_GRACE_S) -> bool:
+    """True when the context is (or within ``grace_s`` becomes) shut down, i.e. a signal ended the spin.
+
+    On SIGINT / SIGTERM rclpy shuts the context down (and SIGINT raises
+    KeyboardInterrupt); raised inside a call the C++ executor makes into
+    Python, the interrupt comes out as pybind11's RuntimeError "Unable to
+    convert call argument", once (a CI run) a moment before ``rclpy.ok()``
+    turned False.
+    """
+    import rclpy
+
+    deadline = time.monotonic() + grace_s
+    while rclpy.ok(context=context):
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
+def spin_until_shutdown(executor, context=None, until: Callable[[], bool] | None = None) -> None:
+    """Spin in short slices until the context shuts down (Ctrl-C, SIGTERM) or ``until()``."""
+    import rclpy
+
+    while rclpy.ok(context=context) and not (until is not None and until()):
+        executor.spin_once(timeout_sec=0.1)
+
+
+def run_node(name: str, factory: Callable, args=None, exit_code: Callable | None = None) -> int:
+    """Standard ``main()`` of every executable (after ros2/demo_nodes_py).
+
+    Initialises rclpy, builds the node with ``factory()``, spins until
+    shutdown (or until ``exit_code(node)`` returns a code; the node then
+    first waits, :func:`wait_for_delivery`, until its reliable subscribers
+    hold everything it published), and always destroys the node and shuts down. Ctrl-C and SIGTERM end quietly with exit
+    code 0; a configuration error prints one line and exits with 2 -- also one a callback meets later (the
+    node stores it in ``fatal_error`` instead of raising it inside the executor, which would print a
+    traceback).
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from ..errors import ConfigError
+
+    rclpy.init(args=args)
+    node = None
+    executor = None
+    code = [0]
+    try:
+        node = factory()
+        executor = make_executor()
+        executor.add_node(node)
+
+        def finished() -> bool:
+            fatal = getattr(node, "fatal_error", None)
+            if fatal is not None:  # a configuration error met in a callback (e.g. the rig's description)
+                raise fatal
+            if exit_code is None:
+                return False
+            result = exit_code(node)
+            if result is not None:
+                code[0] = int(result)
+            return result is not None
+
+        spin_until_shutdown(executor, until=finished)
+        if rclpy.ok() and not wait_for_delivery(node):
+            node.get_logger().warn(
+                f"exiting with samples some subscriber did not acknowledge within {DELIVERY_WAIT_S:g} s")
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as err:
+        print(f"[{name}] error: {err}", file=sys.stderr)
+        code[0] = 2
+    except Exception:
+        # A signal shuts the context down between two calls of a running callback, whose next
+        # publish then fails, or interrupts a callback inside the executor: that is the requested
+        # shutdown, not an error.
+        if not _shutdown_requested():
+            raise
+    finally:
+        try:
+            if executor is not None:
+                executor.shutdown()
+            if node is not None:
+                node.destroy_node()
+        except Exception:
+            # The same race at teardown (a full test run once saw "publisher's context is invalid" here).
+            if not _shutdown_requested():
+                raise
+        rclpy.try_shutdown()
+    return code[0]

@@ -1,0 +1,100 @@
+"""The rig's topics and services: names, message types and content (the only place they are defined).
+
+Messages are common_interfaces types only (docs/node_graph.md):
+
+=========================  ==============================  =========================================
+topic                      type                            content
+=========================  ==============================  =========================================
+``<tail>_tail/strain``     ``sensor_msgs/JointState``      ``position[0]`` measured strain (ue),
+                                                           ``effort[0]`` measured excitation force
+                                                           on the tail (ue/s^2); stamp = t_k
+``<tail>_tail/command``    ``sensor_msgs/JointState``      ``effort[0]`` PZT voltage (V); stamp = the
+                                                           t_k of the strain sample it answers
+``<tail>_tail/power``      ``geometry_msgs/Vector3Stamped`` PZT power (W): ``x`` V C dV/dt, ``y`` mean
+                                                           and ``z`` peak |P| over a window
+``<tail>_tail/enable``     ``std_srvs/SetBool`` (service)  the controller's law output on/off
+``/base/accel``            ``geometry_msgs/AccelStamped``  ``accel.linear.z`` base acceleration, m/s^2
+``/clock``                 ``rosgraph_msgs/Clock``         rig time (the plant is the clock)
+``/excitation/segments``   ``std_msgs/String``             JSON excitation segments (see segments.py)
+``/excitation/progress``   ``std_msgs/String``             JSON progress of the program
+``/excitation/program``    ``std_msgs/String``             JSON program the generator runs (latched)
+``/rig/description``       ``std_msgs/String``             JSON rig description (latched; rig_description.py)
+``/diagnostics``           ``diagnostic_msgs/DiagnosticArray``  rates, timeouts, faults
+``/identification/result`` ``std_msgs/String``             JSON identified parameters (latched)
+``/identification/identify`` ``std_srvs/Trigger`` (service) run the identification now
+=========================  ==============================  =========================================
+
+``JointState`` is used as "a stamped, named, generalized coordinate": each
+tail's first bending mode is one coordinate, its name is the tail's
+(``right_tail``), position is its gage strain and effort the force on it (a
+command's effort is the drive voltage, as simulators such as Isaac Sim take
+``JointState`` commands). Strain and voltage keep their documented model
+units (ue, V); acceleration is published in SI (m/s^2).
+"""
+
+from __future__ import annotations
+
+from .parameters import TAILS
+
+__all__ = [
+    "strain_topic",
+    "command_topic",
+    "power_topic",
+    "enable_service",
+    "tail_namespace",
+    "BASE_ACCEL_TOPIC",
+    "CLOCK_TOPIC",
+    "DIAGNOSTICS_TOPIC",
+    "SEGMENTS_TOPIC",
+    "PROGRESS_TOPIC",
+    "PROGRESS_SCHEMA",
+    "PROGRAM_TOPIC",
+    "PROGRAM_SCHEMA",
+    "RIG_DESCRIPTION_TOPIC",
+    "IDENTIFICATION_RESULT_TOPIC",
+    "IDENTIFY_SERVICE",
+]
+
+BASE_ACCEL_TOPIC = "/base/accel"
+CLOCK_TOPIC = "/clock"
+DIAGNOSTICS_TOPIC = "/diagnostics"
+#: The rig's description (JSON in std_msgs/String, latched): see :mod:`tail_common.rig_description`.
+RIG_DESCRIPTION_TOPIC = "/rig/description"
+SEGMENTS_TOPIC = "/excitation/segments"
+PROGRESS_TOPIC = "/excitation/progress"
+#: Schema of a progress report (JSON in std_msgs/String): step, stage, time left, ``done``.
+PROGRESS_SCHEMA = "tail_excitation_progress/1"
+#: The program the generator runs (JSON in std_msgs/String, latched), for the recorder's metadata.
+PROGRAM_TOPIC = "/excitation/program"
+#: Schema of the program document: ``{"schema": PROGRAM_SCHEMA, "program": <program mapping>}``.
+PROGRAM_SCHEMA = "tail_excitation_program/1"
+#: The identification node's results (JSON in std_msgs/String, latched) and its service (std_srvs/Trigger).
+IDENTIFICATION_RESULT_TOPIC = "/identification/result"
+IDENTIFY_SERVICE = "/identification/identify"
+
+
+def tail_namespace(tail: str) -> str:
+    """Namespace of a tail's topics and controller: ``/right_tail`` or ``/left_tail``."""
+    if tail not in TAILS:
+        raise ValueError(f"tail {tail!r} is unknown; accepted: {', '.join(TAILS)}")
+    return f"/{tail}_tail"
+
+
+def strain_topic(tail: str) -> str:
+    """Absolute strain topic of a tail."""
+    return f"{tail_namespace(tail)}/strain"
+
+
+def command_topic(tail: str) -> str:
+    """Absolute actuator-command topic of a tail."""
+    return f"{tail_namespace(tail)}/command"
+
+
+def power_topic(tail: str) -> str:
+    """Absolute actuator-power topic of a tail (published by its controller)."""
+    return f"{tail_namespace(tail)}/power"
+
+
+def enable_service(tail: str) -> str:
+    """Absolute enable service of a tail's controller."""
+    return f"{tail_namespace(tail)}/enable"
