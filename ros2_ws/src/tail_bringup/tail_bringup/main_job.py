@@ -155,26 +155,53 @@ def _run_graph(spec: MainJobSpec, out: pathlib.Path, program_file: pathlib.Path,
     graph = GraphSpec(PlantSpec.from_parameters({"rig.seed": spec.seed}),
                       GeneratorSettings(program_file=str(program_file)), {t: controller for t in TAILS})
 
-    def settled(collector: SampleCollector) -> bool:
-        if collector.latest_ns * 1e-9 < max(spec.min_duration_s, 3 * STEADY_WINDOW_S):
-            return False
-        return _final_settled(collector.record(), response_hz)
+    live = SettledEnd(response_hz, spec.min_duration_s)
 
-    next_check = [0.0]
-
-    def check(collector: SampleCollector) -> bool:
-        t = collector.latest_ns * 1e-9
-        if t < next_check[0]:
+    def check(collector: SampleCollector) -> bool:  # (stops the run once the cut below exists in the record)
+        if collector.latest_ns * 1e-9 < live.next_s:
             return False
-        next_check[0] = t + STEADY_WINDOW_S
-        return settled(collector)
+        return live.update(collector.record()) is not None
 
     bag_path = pathlib.Path(spec.bag_dir) / f"main_job_{run_name}_{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}"
     run = record_run(graph, Recording(bag_path, spec.max_duration_s, processes=spec.processes, collect=True,
                                       log_dir=out / log_folder), domain_id=spec.ros_domain_id, stop=check)
-    # The report is built from the bag, not from the live collector: what was recorded is what is reported.
+    # The report is built from the bag, not from the live collector: what was recorded is what is reported,
+    # cut where the response had settled -- the same rig time whatever the machine's load made the live
+    # collector see, and so the same figures.
     record = _without_commands_in_flight(read_bag(bag_path))
-    return record, run.fault, run.wall_s, bag_path
+    end_s = SettledEnd(response_hz, spec.min_duration_s).update(record)
+    return (record if end_s is None else _before(record, end_s)), run.fault, run.wall_s, bag_path
+
+
+class SettledEnd:
+    """The rig time at which a run is cut: the first ``k * STEADY_WINDOW_S`` at which it has settled.
+
+    Candidates start at ``max(min_duration_s, 3 windows)`` and follow on a grid of one window; at each,
+    both tails' response over the samples before it must have settled (:func:`_final_settled`). The cut
+    depends on the samples only, so a run reports the same figures however late the live collector
+    noticed (on a loaded machine, seconds of rig time later).
+    """
+
+    def __init__(self, response_hz: float, min_duration_s: float):
+        self.response_hz = response_hz
+        self.next_s = STEADY_WINDOW_S * math.ceil(max(min_duration_s, 3 * STEADY_WINDOW_S) / STEADY_WINDOW_S - 1e-9)
+        self.end_s: float | None = None
+
+    def update(self, record: RunRecord) -> float | None:
+        """Check every candidate the record reaches; the cut, once one has settled (None until then)."""
+        last_s = float(record.t_s[-1]) if len(record.t_ns) else 0.0
+        while self.end_s is None and self.next_s <= last_s + 1e-9:
+            if _final_settled(_before(record, self.next_s), self.response_hz):
+                self.end_s = self.next_s
+            else:
+                self.next_s += STEADY_WINDOW_S
+        return self.end_s
+
+
+def _before(record: RunRecord, end_s: float) -> RunRecord:
+    """The record's samples before rig time ``end_s``."""
+    keep = record.t_ns < round(end_s * 1e9)
+    return RunRecord(*(getattr(record, f.name)[keep] for f in dataclasses.fields(RunRecord)))
 
 
 def _without_commands_in_flight(record: RunRecord) -> RunRecord:

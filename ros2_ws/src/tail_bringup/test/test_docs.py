@@ -42,3 +42,14 @@ def test_launch_file_and_process_graph_start_the_same_processes():
     launch_file = ROOT / "ros2_ws" / "src" / "tail_bringup" / "launch" / "rig.launch.py"
     assert "node_specs(" in launch_file.read_text()
     subprocess.run([sys.executable, "-m", "py_compile", str(launch_file)], check=True)
+
+
+def test_the_main_job_command_runs_the_installed_main_job():
+    import re
+
+    from tail_common.testing import installed_executable
+
+    script = (ROOT / "scripts" / "run_main_job.sh").read_text()
+    package, name = re.search(r'exec "\$ROOT/ros2_ws/install/(\w+)/lib/\1/(\w+)"', script).groups()
+    assert (package, name) == ("tail_bringup", "main_job")
+    assert installed_executable(package, name).is_file()
