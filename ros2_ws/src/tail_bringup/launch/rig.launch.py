@@ -1,41 +1,17 @@
-"""Bring up the simulated rig on a full ROS 2 Jazzy install.
+"""The simulated rig: plant, excitation generator and a controller per tail (a recorder with ``record:=true``).
 
-    ros2 launch tail_bringup rig.launch.py program_file:=/path/program.yaml [duration_s:=60.0]
+    ros2 launch tail_bringup rig.launch.py                       # 10 s of the main job's experiment, open loop
+    ros2 launch tail_bringup rig.launch.py right_law:=cubic_velocity left_law:=cubic_velocity amplitude_g:=3.2
+    ros2 launch tail_bringup rig.launch.py program_file:=sweep.yaml duration_s:=120.0 record:=true
+    ros2 launch tail_bringup rig.launch.py --show-args           # every argument, its default and meaning
 
-Starts the same processes, with the same parameters, as
-``tail_bringup.graph.ProcessGraph`` (both use ``graph.node_specs``):
-one ``tail_controller`` per tail in /right_tail and /left_tail, the
-``excitation_generator`` and the ``plant_simulator`` (the clock). ros2launch is
-not installable from PyPI, so this file is exercised only on a full ROS
-install; the process list it builds is tested through ``node_specs``.
+The arguments, the nodes and the end of the launch (the plant's exit) are
+:mod:`tail_bringup.launch_arguments`; ``ProcessGraph`` starts the same processes.
 """
 
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
-
-from tail_bringup.graph import node_specs
-from tail_bringup.graph_spec import GraphSpec
-
-
-def _nodes(context):
-    program_file = LaunchConfiguration("program_file").perform(context)
-    duration_s = float(LaunchConfiguration("duration_s").perform(context))
-    law = LaunchConfiguration("law").perform(context)
-    specs = node_specs(GraphSpec.from_parameters({"duration_s": duration_s}, {"program_file": program_file},
-                                                 {"right": {"law": law}, "left": {"law": law}}))
-    return [
-        Node(package=s.package, executable=s.executable, namespace=s.namespace, output="screen",
-             parameters=[{**s.parameters, "use_sim_time": s.use_sim_time}])
-        for s in specs
-    ]
+from tail_bringup.launch_actions import launch_description
+from tail_bringup.launch_arguments import RigLaunchArguments, launch_nodes
 
 
 def generate_launch_description():
-    return LaunchDescription([
-        DeclareLaunchArgument("program_file", description="excitation program YAML"),
-        DeclareLaunchArgument("duration_s", default_value="0.0", description="rig time to run; 0 = until stopped"),
-        DeclareLaunchArgument("law", default_value="zero", description="control law of both tails' controllers"),
-        OpaqueFunction(function=_nodes),
-    ])
+    return launch_description(RigLaunchArguments, launch_nodes)

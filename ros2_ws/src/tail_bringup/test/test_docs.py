@@ -1,6 +1,5 @@
 """The README's generated sections match the code, and its two set-up commands are what CI runs."""
 
-import subprocess
 import sys
 
 from tail_common.testing import repository_root
@@ -17,6 +16,10 @@ def test_node_reference_in_readme_is_current():
     end = body.index(node_reference.END)
     assert body[start:end].strip() == node_reference.reference().strip(), (
         "README node reference is stale: run python scripts/node_reference.py --write")
+    start = body.index(node_reference.LAUNCH_BEGIN) + len(node_reference.LAUNCH_BEGIN)
+    end = body.index(node_reference.LAUNCH_END)
+    assert body[start:end].strip() == node_reference.launch_arguments().strip(), (
+        "README launch arguments are stale: run python scripts/node_reference.py --write")
 
 
 def test_readme_opens_with_the_two_commands_and_ci_runs_the_test_command():
@@ -39,9 +42,9 @@ def test_launch_file_and_process_graph_start_the_same_processes():
         ("tail_plant_sim", "plant_simulator", None),  # the clock starts last
     ]
     assert [s.use_sim_time for s in specs] == [True, True, False]
-    launch_file = ROOT / "ros2_ws" / "src" / "tail_bringup" / "launch" / "rig.launch.py"
-    assert "node_specs(" in launch_file.read_text()
-    subprocess.run([sys.executable, "-m", "py_compile", str(launch_file)], check=True)
+    # The launch files start launch_arguments.launch_nodes, which is node_specs of the same GraphSpec.
+    launch_args = (ROOT / "ros2_ws" / "src" / "tail_bringup" / "tail_bringup" / "launch_arguments.py").read_text()
+    assert "specs = node_specs(rig_graph(args))" in launch_args
 
 
 def test_the_main_job_command_runs_the_installed_main_job():
