@@ -13,6 +13,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob.glob("config/*.yaml")),
         ("share/" + package_name + "/config/experiments", glob.glob("config/experiments/*.yaml")),
+        ("share/" + package_name + "/config/studies", glob.glob("config/studies/*.yaml")),
         ("share/" + package_name + "/launch", glob.glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
@@ -33,6 +34,7 @@ setup(
             "response_overlay = tail_identification.response_curves:main_overlay",
             "identify_parameters = tail_identification.identify_cli:main",
             "identification_node = tail_identification.identification_node:main",
+            "run_study = tail_identification.study_cli:main",
         ],
     },
 )

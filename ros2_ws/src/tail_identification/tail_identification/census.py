@@ -44,7 +44,8 @@ from .closed_loop import ABSORBER_SEED_UE, CaseBatch
 from .modulation import CaseConfig
 from .response import harmonic_fit, phase_difference_rad, phase_relation
 
-__all__ = ["SimulationSettings", "Attractor", "CensusResult", "SweepResult", "census", "sweep", "steady_response",
+__all__ = ["SimulationSettings", "Attractor", "CensusResult", "SweepResult", "SettledStates", "settle", "census",
+           "sweep", "steady_response",
            "initial_grid",
            "initial_random", "parameter_of", "DISSERTATION_TYPES"]
 
@@ -268,22 +269,48 @@ def _label(amps: np.ndarray, dphi: float, settings: SimulationSettings) -> tuple
     return relation, relation, relation
 
 
-def census(plant: PlantParameters, case: CaseConfig, initial_states: np.ndarray,
-           settings: SimulationSettings = SimulationSettings()) -> CensusResult:
-    """Integrate every initial condition at the case's (F, Omega) and classify the steady responses.
+@dataclasses.dataclass
+class SettledStates:
+    """Per initial condition, what :func:`settle` found (before grouping into attractors).
 
-    Parameters
-    ----------
-    initial_states : (n, 4) tails' (u1, v1, u2, v2); absorbers start at rest (seeded)
+    ``amplitudes_ue`` (n, 4) per oscillator (tails, then absorbers; zeros where absent) of the last
+    window, ``x`` (n, 8) its modulation-frame (p, q), ``phase_difference_rad`` (n,) left minus right,
+    ``status`` (n,) 'settled' / 'escaped' / 'unsettled', ``duration_s`` (n,) simulated time.
+    """
 
-    Returns
-    -------
-    CensusResult
+    amplitudes_ue: np.ndarray
+    x: np.ndarray
+    phase_difference_rad: np.ndarray
+    status: np.ndarray
+    duration_s: np.ndarray
+
+    def labels(self, settings: SimulationSettings) -> tuple[np.ndarray, np.ndarray]:
+        """(kind, dissertation type) of every initial condition: the census's classification, point by point."""
+        kinds = np.empty(len(self.status), dtype=object)
+        types = np.empty(len(self.status), dtype=object)
+        for j, status in enumerate(self.status):
+            if status in ("escaped", "unsettled"):
+                kinds[j], types[j] = status, ""
+            else:
+                kinds[j], _, types[j] = _label(self.amplitudes_ue[j], self.phase_difference_rad[j], settings)
+        return kinds, types
+
+
+def settle(plant: PlantParameters, cases: Sequence[CaseConfig], initial_states: np.ndarray,
+           settings: SimulationSettings = SimulationSettings()) -> SettledStates:
+    """Integrate every initial condition (one case each) until its response settles (module docstring).
+
+    Each trajectory's outcome depends only on its own case and initial state, never on the others
+    in its batch (the batch engine is elementwise): the census of a set of points is the union of
+    the censuses of its parts.
     """
     initial_states = np.asarray(initial_states, dtype=float)
+    cases = list(cases)
     if initial_states.ndim != 2 or initial_states.shape[1] != 4 or len(initial_states) == 0:
         raise ConfigError("census needs initial states of shape (n, 4) with n >= 1")
-    _check_step(plant, settings, [case])
+    if len(cases) != len(initial_states):
+        raise ConfigError(f"settle needs one case per initial state, got {len(cases)} for {len(initial_states)}")
+    _check_step(plant, settings, cases)
     n = len(initial_states)
     final_amps = np.zeros((n, 4))
     final_x = np.zeros((n, 8))
@@ -292,12 +319,12 @@ def census(plant: PlantParameters, case: CaseConfig, initial_states: np.ndarray,
     duration = np.zeros(n)
     for lo in range(0, n, settings.batch_size):
         idx = np.arange(lo, min(n, lo + settings.batch_size))
-        batch = CaseBatch(plant, [case] * len(idx))
+        batch = CaseBatch(plant, [cases[i] for i in idx])
         state = np.vstack([initial_states[idx].T, batch.initial_controller_states()])
         runner = _Runner(plant, batch, settings, state)
         active = np.arange(len(idx))
         while active.size:
-            runner.batch = CaseBatch(plant, [case] * len(active))  # same excitation, phase 0 at t = 0
+            runner.batch = CaseBatch(plant, [cases[i] for i in idx[active]])  # same excitation, phase 0 at t = 0
             t_s, rec = runner.run(settings.chunk_s, 2 * settings.window_s)
             amps, xs, dphi = runner.fits(t_s, rec, np.arange(len(active)), settings.window_s)
             m = amps.shape[2]
@@ -315,7 +342,27 @@ def census(plant: PlantParameters, case: CaseConfig, initial_states: np.ndarray,
             active = active[keep]
             runner.state = runner.state[:, keep]
             runner.escaped = runner.escaped[keep]
-    return _group(case, initial_states, final_amps, final_x, final_dphi, status, duration, settings, plant)
+    return SettledStates(final_amps, final_x, final_dphi, status, duration)
+
+
+def census(plant: PlantParameters, case: CaseConfig, initial_states: np.ndarray,
+           settings: SimulationSettings = SimulationSettings()) -> CensusResult:
+    """Integrate every initial condition at the case's (F, Omega) and classify the steady responses.
+
+    Parameters
+    ----------
+    initial_states : (n, 4) tails' (u1, v1, u2, v2); absorbers start at rest (seeded)
+
+    Returns
+    -------
+    CensusResult
+    """
+    initial_states = np.asarray(initial_states, dtype=float)
+    if initial_states.ndim != 2 or initial_states.shape[1] != 4 or len(initial_states) == 0:
+        raise ConfigError("census needs initial states of shape (n, 4) with n >= 1")
+    s = settle(plant, [case] * len(initial_states), initial_states, settings)
+    return _group(case, initial_states, s.amplitudes_ue, s.x, s.phase_difference_rad, s.status, s.duration_s,
+                  settings, plant)
 
 
 def _group(case, initial_states, amps, xs, dphi, status, duration, settings, plant) -> CensusResult:
