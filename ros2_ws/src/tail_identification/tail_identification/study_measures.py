@@ -27,8 +27,9 @@ shares a plant in one batch, each point its own case -- law, gain, F, frequency 
   - ``mean_power``: per tail, the mean |P| over the measure window, P = C (V_k^2 - V_k-1^2) / (2 h)
     (``tail_controllers.power``'s definition, C its default capacitance);
   - ``suppression``: per tail, the point's steady amplitude over the open-loop amplitude from the
-    same plucked state and excitation (the open-loop twin runs in the same batch), and the open-loop
-    amplitudes.
+    same plucked state and excitation (the open-loop twin runs in the same batch; NaN where the
+    open-loop tail is at rest, below ``simulation.trivial_ue``), the open-loop amplitudes and
+    ``open_loop_steady``.
 
   A trajectory that escapes is reported as ``escaped`` with NaN amplitudes: NaN here is a marked
   "not defined", never a number lost.
@@ -211,13 +212,27 @@ def _integrate_fixed(plant, cases, states, spec) -> _Run:
     return _Run(t_coarse, coarse, second.t_s, second.state, escaped, batch)
 
 
+def _harmonic(t: np.ndarray, x: np.ndarray, w: float) -> np.ndarray:
+    """(c, s, offset) (3, n) of x (m, n) ~ c cos(w t) + s sin(w t) + offset, least squares, column by column.
+
+    The projection is accumulated sample by sample, the same additions in the same order for every
+    column, so a point's fit never depends on which other points share its batch (LAPACK's
+    multi-column lstsq and BLAS products do not promise that: their results change in the last bits
+    with the number of columns).
+    """
+    projection = np.linalg.pinv(np.column_stack([np.cos(w * t), np.sin(w * t), np.ones_like(t)]))  # (3, m)
+    out = np.zeros((3, x.shape[1]))
+    for k in range(x.shape[0]):
+        out += projection[:, k:k + 1] * x[k]
+    return out
+
+
 def _fit_amplitudes(t: np.ndarray, x: np.ndarray, omega: np.ndarray) -> np.ndarray:
     """Least-squares amplitude at omega (n,) of every column of x (m, n) over the samples t (m,)."""
     out = np.empty(x.shape[1])
     for w in np.unique(omega):
         cols = np.flatnonzero(omega == w)
-        basis = np.column_stack([np.cos(w * t), np.sin(w * t), np.ones_like(t)])
-        coef, *_ = np.linalg.lstsq(basis, x[:, cols], rcond=None)
+        coef = _harmonic(t, x[:, cols], w)
         out[cols] = np.hypot(coef[0], coef[1])
     return out
 
@@ -226,9 +241,7 @@ def _phase_difference_deg(t: np.ndarray, x1: np.ndarray, x2: np.ndarray, omega: 
     out = np.empty(x1.shape[1])
     for w in np.unique(omega):
         cols = np.flatnonzero(omega == w)
-        basis = np.column_stack([np.cos(w * t), np.sin(w * t), np.ones_like(t)])
-        c1, *_ = np.linalg.lstsq(basis, x1[:, cols], rcond=None)
-        c2, *_ = np.linalg.lstsq(basis, x2[:, cols], rcond=None)
+        c1, c2 = _harmonic(t, x1[:, cols], w), _harmonic(t, x2[:, cols], w)
         # c cos + s sin = A cos(wt + phi): phi = atan2(-s, c) (response.harmonic_fit)
         d = np.arctan2(-c2[1], c2[0]) - np.arctan2(-c1[1], c1[0])
         out[cols] = np.degrees(np.angle(np.exp(1j * d)))
@@ -321,6 +334,7 @@ def _fixed_columns(plant, cases, states, spec) -> dict:
             with np.errstate(divide="ignore", invalid="ignore"):
                 ratio = amps[i, sel] / open_amps[i]
             out[f"{tail}_suppression"] = np.where(open_amps[i] >= st.trivial_ue, ratio, np.nan)
+        out["open_loop_steady"] = steady[n:]
     return out
 
 

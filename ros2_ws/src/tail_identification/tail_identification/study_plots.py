@@ -23,7 +23,8 @@ __all__ = ["plot_basin_map", "plot_gain_map", "plot_coverage", "LOG_AXES"]
 
 #: Axes drawn on a log scale when their values span more than a decade.
 LOG_AXES = ("gain",)
-_LABELS = {"right_strain_ue": "right tail initial strain u1(0) (ue)", "left_strain_ue": "left tail initial strain u2(0) (ue)",
+_LABELS = {"right_strain_ue": "right tail initial strain u1(0) (ue)",
+           "left_strain_ue": "left tail initial strain u2(0) (ue)",
            "gain": "control gain G (model units)", "amplitude_g": "excitation amplitude F (g)",
            "frequency_hz": "excitation frequency (Hz)"}
 
@@ -104,7 +105,7 @@ def plot_gain_map(table, path, x: str, y: str, voltage_limit_v: float, title: st
             zp = zp.astype(float)
             if np.nanmin(zp) < voltage_limit_v < np.nanmax(zp):
                 cs = ax.contour(xs, ys, zp, levels=[voltage_limit_v], colors="red", linewidths=1.8)
-                ax.clabel(cs, fmt=f"%g V limit", fontsize=7)
+                ax.clabel(cs, fmt="%g V limit", fontsize=7, inline=False)
         for name, setter in ((x, ax.set_xscale), (y, ax.set_yscale)):
             values = table[name].to_numpy(float)
             if name in LOG_AXES and values.min() > 0 and values.max() / values.min() > 10:

@@ -17,13 +17,14 @@ at once, atomically, to ``chunks/chunk_NNNNN.parquet``:
   A worker that dies mid-chunk is Dask's business: the scheduler re-runs the chunk elsewhere (or on
   the restarted worker), which is what the kill test checks.
 * **Determinism**: every point's result depends only on the study file and that point (the design is
-  expanded in the client; the batch engine is elementwise), so the table is the same whatever the
-  number of workers or the order chunks finish in.
+  expanded from the file; the batch engine is elementwise and the measures' fits add up each point's
+  samples on their own), so the table is the same whatever the number of workers, the order chunks
+  finish in, or the other points of a chunk.
 
 The table ``results.parquet`` (pandas/pyarrow) joins the design (``point_id`` and the axis columns)
 with the measures of every finished chunk, in point order (a study stopped early -- by its time
-budget or by failed chunks -- still gets the table of what it has, marked ``complete: false``), and carries in its Parquet metadata (key ``tail_testbed.study``)
-the study's source, its SHA-256, the package versions and the seeds (the random design's and, for
+budget or by failed chunks -- still gets the table of what it has, marked ``complete: false``), and
+carries in its Parquet metadata (key ``tail_testbed.study``) the study's source, its SHA-256, the package versions and the seeds (the random design's and, for
 identification, the seed axis). ``manifest.json`` holds the same, readable without pyarrow.
 
 Execution: with no ``scheduler`` an embedded ``distributed.LocalCluster`` (worker processes, one
@@ -36,6 +37,7 @@ line on stderr, chunks and points done, elapsed time and an ETA from the rate so
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import os
 import pathlib
@@ -77,15 +79,20 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def run_chunk(source: dict, first: int, stop: int):
-    """The task: measures of design points ``first .. stop - 1`` of the study given by its source mapping.
+@functools.lru_cache(maxsize=8)
+def _worker_study(source_json: str):
+    spec = study_from_mapping(json.loads(source_json), check_points=False)  # the client checked the points
+    return spec, expand_design(spec)
 
-    The worker re-validates the source and re-expands the design (cheap, and it keeps the task's
-    input a few hundred bytes whatever the chunk size).
+
+def run_chunk(source_json: str, first: int, stop: int):
+    """The task: measures of design points ``first .. stop - 1`` of the study given by its source (JSON).
+
+    A worker builds the study and its design from the source once (cached per process), so a task's
+    input is a few hundred bytes whatever the chunk size and the design is the client's, point for point.
     """
-    spec = study_from_mapping(source)
-    points = expand_design(spec).iloc[first:stop].reset_index(drop=True)
-    return measure_chunk(spec, points)
+    spec, points = _worker_study(source_json)
+    return measure_chunk(spec, points.iloc[first:stop].reset_index(drop=True))
 
 
 def _versions() -> dict:
@@ -145,8 +152,8 @@ def _prepare_folder(spec: StudySpec, out: pathlib.Path) -> None:
         except (OSError, ValueError):
             raise ConfigError(f"{marker} is unreadable; delete {out} or choose another --output-dir") from None
         if held.get("sha256") != digest:
-            raise ConfigError(f"{out} holds another study ({held.get('name')!r}, sha256 {held.get('sha256', '')[:12]}); "
-                              "choose another --output-dir or delete it to start over")
+            raise ConfigError(f"{out} holds another study ({held.get('name')!r}, sha256 "
+                              f"{held.get('sha256', '')[:12]}); choose another --output-dir or delete it to start over")
         return
     _atomic_write(marker, lambda p: pathlib.Path(p).write_text(json.dumps(
         {"name": spec.name, "sha256": digest, "source": spec.source}, indent=1)))
@@ -212,7 +219,7 @@ def _client(scheduler: str | None, workers: int | None):
 
     if scheduler:
         try:
-            return Client(scheduler, timeout="20s"), None
+            return Client(scheduler), None  # connect timeout: Dask's distributed.comm.timeouts.connect
         except (OSError, TimeoutError, ValueError) as err:
             raise ConfigError(f"cannot reach the Dask scheduler at {scheduler!r} ({type(err).__name__}: {err}); "
                               "give the address of a running scheduler (tcp://HOST:8786) or leave --scheduler out "
@@ -257,7 +264,7 @@ def run_study(spec: StudySpec, output_dir: str | os.PathLike, *, scheduler: str 
         if client is None:
             client, own = _client(scheduler, workers)
         try:
-            source = spec.source
+            source = json.dumps(spec.source)  # key order kept: the axes' order is the grid's order
             attempt = {i: 0 for i in todo}
 
             def submit(i: int):
@@ -265,16 +272,21 @@ def run_study(spec: StudySpec, output_dir: str | os.PathLike, *, scheduler: str 
                 return client.submit(run_chunk, source, c.start, c.stop, key=f"{spec.name}-chunk-{i}-try{attempt[i]}",
                                      pure=False)
 
-            # Keep about two chunks per worker queued: a budget stop then leaves little running.
+            # Keep about two chunks per worker queued (workers may join or leave a real cluster): a
+            # budget stop then leaves little running, and the scheduler never waits for the client.
             pending = list(todo)
-            index_of = {}
+            index_of: dict = {}
             queue = as_completed()
-            n_workers = max(1, len(client.scheduler_info().get("workers", {})) or (workers or 1))
-            while pending and len(index_of) < 2 * n_workers:
-                i = pending.pop(0)
-                f = submit(i)
-                index_of[f.key] = i
-                queue.add(f)
+
+            def top_up() -> None:
+                target = 2 * max(1, len(client.nthreads()))
+                while pending and len(index_of) < target:
+                    j = pending.pop(0)
+                    f = submit(j)
+                    index_of[f.key] = j
+                    queue.add(f)
+
+            top_up()
             bar.update()
             for future in queue:
                 i = index_of.pop(future.key)
@@ -293,21 +305,17 @@ def run_study(spec: StudySpec, output_dir: str | os.PathLike, *, scheduler: str 
                     else:
                         log(f"run_study: chunk {i} failed again ({where}): {message}; left out")
                         failed[i] = {"points": [c.start, c.stop - 1], "where": where, "error": message}
-                    continue
-                _write_chunk(out, i, table)
-                computed += 1
-                bar.update(1, len(c))
+                else:
+                    _write_chunk(out, i, table)
+                    computed += 1
+                    bar.update(1, len(c))
                 if time_budget_s is not None and time.monotonic() - t0 > time_budget_s:
                     if pending and not stopped:
                         log(f"run_study: time budget of {time_budget_s:g} s reached; {len(pending)} chunks left for "
                             "the next run of the same command (finished chunks are kept)")
                     stopped = True
                     pending = []
-                while pending and len(index_of) < 2 * n_workers:
-                    j = pending.pop(0)
-                    f = submit(j)
-                    index_of[f.key] = j
-                    queue.add(f)
+                top_up()
         finally:
             bar.close()
             if own is not None:

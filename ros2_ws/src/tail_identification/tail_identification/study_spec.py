@@ -50,6 +50,7 @@ accepted.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -118,9 +119,13 @@ class PlantVariant:
     set: tuple[tuple[str, float], ...]
 
     def parameters(self) -> PlantParameters:
-        """The PlantParameters of this variant (validated)."""
-        base = load_plant_parameters(self.file)
-        return _apply(base, dict(self.scale), dict(self.set))
+        """The PlantParameters of this variant (validated; read once per process)."""
+        return _variant_parameters(self)
+
+
+@functools.lru_cache(maxsize=32)
+def _variant_parameters(variant: PlantVariant) -> PlantParameters:
+    return _apply(load_plant_parameters(variant.file), dict(variant.scale), dict(variant.set))
 
 
 def _apply(base: PlantParameters, scale: Mapping[str, float], values: Mapping[str, float]) -> PlantParameters:
@@ -331,8 +336,12 @@ def _plants(data: Any) -> tuple[tuple[str, PlantVariant], ...]:
     return tuple(out)
 
 
-def study_from_mapping(data: Mapping[str, Any]) -> StudySpec:
-    """Validate a study mapping (module docstring) into a :class:`StudySpec`; ConfigError on the first bad key."""
+def study_from_mapping(data: Mapping[str, Any], *, check_points: bool = True) -> StudySpec:
+    """Validate a study mapping (module docstring) into a :class:`StudySpec`; ConfigError on the first bad key.
+
+    ``check_points`` also validates every distinct plant and case of the design (the client does; a
+    worker handed a source the client has checked skips it).
+    """
     from .study_measures import MEASURES, engine_of
 
     if not isinstance(data, Mapping):
@@ -407,7 +416,8 @@ def study_from_mapping(data: Mapping[str, Any]) -> StudySpec:
         identification=from_mapping(PlanSettings, _mapping(data.get("identification"), "identification"),
                                     where="identification", require_all=False),
         chunk_points=chunk_points, source=json.loads(json.dumps(dict(data))))
-    _check_points(spec)
+    if check_points:
+        _check_points(spec)
     return spec
 
 
@@ -460,5 +470,6 @@ def expand_design(spec: StudySpec):
 
 
 def spec_digest(spec: StudySpec) -> str:
-    """SHA-256 of the study's source mapping (canonical JSON): what resuming checks."""
-    return hashlib.sha256(json.dumps(spec.source, sort_keys=True).encode()).hexdigest()
+    """SHA-256 of the study's source mapping as JSON, keys in the file's order (the order of the axes is
+    the grid's order, so it is part of the study): what resuming checks."""
+    return hashlib.sha256(json.dumps(spec.source).encode()).hexdigest()
