@@ -18,6 +18,12 @@ Wall times exclude starting the cluster (reported apart: a real cluster is start
 the Dask path's overhead over ``direct`` on one core (target < 10 %), and the speedup of 2 workers
 over 1 (2 cores: close to 2x when nothing else runs). The tables of all runs are checked identical.
 
+CPU seconds too, because a shared machine makes wall times noisy: ``direct`` is this process's CPU
+time; a Dask run is the CPU time of every worker process over the study (``client.run(time.process_time)``
+before and after) plus this process's (client and scheduler). ``cpu overhead`` is the Dask path's CPU
+over direct's, and ``speedup bound`` is 1 worker's CPU over the busiest worker's CPU with 2 workers:
+the speedup two free cores would give (the scheduling latency aside).
+
 Usage: ``source scripts/env.sh && python benchmarks/study_scaling.py [--chunks 8] [--points-per-chunk 50]
 [--settle-s 8] [--repeats 2]``
 """
@@ -53,11 +59,11 @@ def direct(spec):
     from tail_identification.study_spec import expand_design
 
     points = expand_design(spec)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     parts = [measure_chunk(spec, points.iloc[c.start:c.stop].reset_index(drop=True))
              for c in spec.chunks(len(points))]
-    wall = time.perf_counter() - t0
-    return wall, points.merge(pd.concat(parts, ignore_index=True), on="point_id")
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return wall, cpu, cpu, points.merge(pd.concat(parts, ignore_index=True), on="point_id")
 
 
 def on_dask(spec, workers: int, processes: bool):
@@ -69,14 +75,23 @@ def on_dask(spec, workers: int, processes: bool):
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes, dashboard_address=":0",
                       silence_logs=40) as cluster, Client(cluster) as client:
         client.wait_for_workers(workers)
-        client.run(lambda: __import__("tail_identification.study_measures"))  # imports are start-up
+        # Imports are start-up (a long study pays them once per worker).
+        client.run(lambda: [__import__(m) for m in ("tail_identification.study_runner", "tail_controllers.settings",
+                                                    "pyarrow.parquet")])
         started = time.perf_counter() - t0
         with tempfile.TemporaryDirectory() as out:
-            t1 = time.perf_counter()
+            before = client.run(time.process_time)
+            t1, c1 = time.perf_counter(), time.process_time()
             result = run_study(spec, out, client=client, progress=False)
-            wall = time.perf_counter() - t1
+            wall, own = time.perf_counter() - t1, time.process_time() - c1
+            after = client.run(time.process_time)
             table, _ = read_results(result.results_path)
-    return wall, started, table
+    if processes:
+        workers_cpu = [after[w] - before[w] for w in after]
+        cpu = own + sum(workers_cpu)
+    else:  # in-process workers: their CPU is this process's
+        workers_cpu, cpu = [own], own
+    return wall, cpu, max(workers_cpu), started, table
 
 
 def main() -> None:
@@ -93,32 +108,44 @@ def main() -> None:
     print(f"study: {n} points in {len(spec.chunks(n))} chunks of {spec.chunk_points}, "
           f"{args.settle_s + 2.0:g} s simulated each (+ open-loop twins); load before: {os.getloadavg()[0]:.2f}")
     walls: dict = {"direct": []}
+    cpus: dict = {"direct": []}
+    busiest: dict = {"direct": []}
     starts: dict = {}
     reference = None
     for r in range(args.repeats):
-        wall, table = direct(spec)
+        wall, cpu, top, table = direct(spec)
         walls["direct"].append(wall)
+        cpus["direct"].append(cpu)
+        busiest["direct"].append(top)
         reference = table if reference is None else reference
         for name, workers, processes in CONFIGS:
-            wall, started, table = on_dask(spec, workers, processes)
+            wall, cpu, top, started, table = on_dask(spec, workers, processes)
             walls.setdefault(name, []).append(wall)
+            cpus.setdefault(name, []).append(cpu)
+            busiest.setdefault(name, []).append(top)
             starts.setdefault(name, []).append(started)
             pd.testing.assert_frame_equal(table, reference, check_exact=True)
         print(f"round {r + 1}: " + ", ".join(f"{k} {v[-1]:.1f} s" for k, v in walls.items()) +
               f" (load {os.getloadavg()[0]:.2f})")
     med = {k: statistics.median(v) for k, v in walls.items()}
+    cpu = {k: statistics.median(v) for k, v in cpus.items()}
+    top = {k: statistics.median(v) for k, v in busiest.items()}
     print()
-    print(f"| configuration | wall (s), median of {args.repeats} | runs | cluster start (s) | ratio |")
-    print("|---|---|---|---|---|")
+    print(f"| configuration | wall (s), median of {args.repeats} | runs | CPU (s), all processes | busiest worker "
+          "CPU (s) | cluster start (s) |")
+    print("|---|---|---|---|---|---|")
     for k, v in walls.items():
         start = f"{statistics.median(starts[k]):.1f}" if k in starts else "-"
-        ratio = "1" if k == "direct" else f"{med[k] / med['direct']:.3f} of direct"
-        print(f"| {k} | {med[k]:.1f} | {', '.join(f'{x:.1f}' for x in v)} | {start} | {ratio} |")
+        print(f"| {k} | {med[k]:.1f} | {', '.join(f'{x:.1f}' for x in v)} | {cpu[k]:.1f} | {top[k]:.1f} | {start} |")
     print()
-    overhead = 100 * (med["dask 1 worker"] / med["direct"] - 1)
-    print(f"Dask overhead on one core (1 worker / direct - 1): {overhead:+.1f} %")
-    print(f"speedup 2 workers over 1: {med['dask 1 worker'] / med['dask 2 workers']:.2f}x; "
-          f"4 workers over 1: {med['dask 1 worker'] / med['dask 4 workers']:.2f}x")
+    wall_overhead = 100 * (med["dask 1 worker"] / med["direct"] - 1)
+    cpu_overhead = 100 * (cpu["dask 1 worker"] / cpu["direct"] - 1)
+    print(f"Dask overhead on one core (1 worker / direct - 1): wall {wall_overhead:+.1f} %, CPU {cpu_overhead:+.1f} %")
+    print(f"speedup 2 workers over 1, wall: {med['dask 1 worker'] / med['dask 2 workers']:.2f}x; 4 workers over 1: "
+          f"{med['dask 1 worker'] / med['dask 4 workers']:.2f}x")
+    bound2, bound4 = (top["dask 1 worker"] / top[k] for k in ("dask 2 workers", "dask 4 workers"))
+    print(f"speedup bound on free cores (1 worker's CPU / busiest worker's CPU): 2 workers {bound2:.2f}x, "
+          f"4 workers {bound4:.2f}x")
     print(f"every run's table identical to the direct one: yes; load after: {os.getloadavg()[0]:.2f}")
 
 

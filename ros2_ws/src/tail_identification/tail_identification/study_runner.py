@@ -24,8 +24,9 @@ at once, atomically, to ``chunks/chunk_NNNNN.parquet``:
 The table ``results.parquet`` (pandas/pyarrow) joins the design (``point_id`` and the axis columns)
 with the measures of every finished chunk, in point order (a study stopped early -- by its time
 budget or by failed chunks -- still gets the table of what it has, marked ``complete: false``), and
-carries in its Parquet metadata (key ``tail_testbed.study``) the study's source, its SHA-256, the package versions and the seeds (the random design's and, for
-identification, the seed axis). ``manifest.json`` holds the same, readable without pyarrow.
+carries in its Parquet metadata (key ``tail_testbed.study``) the study's source, its SHA-256, the
+package versions and the seeds (the random design's and, for identification, the seed axis);
+``manifest.json`` holds the same, readable without pyarrow.
 
 Execution: with no ``scheduler`` an embedded ``distributed.LocalCluster`` (worker processes, one
 thread each: the numpy work holds the GIL; ``workers`` default: the machine's cores), else
@@ -276,6 +277,8 @@ def run_study(spec: StudySpec, output_dir: str | os.PathLike, *, scheduler: str 
             # budget stop then leaves little running, and the scheduler never waits for the client.
             pending = list(todo)
             index_of: dict = {}
+            in_flight: dict = {}
+            cancelled: set = set()
             queue = as_completed()
 
             def top_up() -> None:
@@ -284,12 +287,16 @@ def run_study(spec: StudySpec, output_dir: str | os.PathLike, *, scheduler: str 
                     j = pending.pop(0)
                     f = submit(j)
                     index_of[f.key] = j
+                    in_flight[f.key] = f
                     queue.add(f)
 
             top_up()
             bar.update()
             for future in queue:
                 i = index_of.pop(future.key)
+                in_flight.pop(future.key, None)
+                if future.key in cancelled:
+                    continue
                 c = chunks[i]
                 try:
                     table = future.result()
@@ -301,6 +308,7 @@ def run_study(spec: StudySpec, output_dir: str | os.PathLike, *, scheduler: str 
                         attempt[i] += 1
                         f = submit(i)
                         index_of[f.key] = i
+                        in_flight[f.key] = f
                         queue.add(f)
                     else:
                         log(f"run_study: chunk {i} failed again ({where}): {message}; left out")
@@ -309,11 +317,12 @@ def run_study(spec: StudySpec, output_dir: str | os.PathLike, *, scheduler: str 
                     _write_chunk(out, i, table)
                     computed += 1
                     bar.update(1, len(c))
-                if time_budget_s is not None and time.monotonic() - t0 > time_budget_s:
-                    if pending and not stopped:
-                        log(f"run_study: time budget of {time_budget_s:g} s reached; {len(pending)} chunks left for "
-                            "the next run of the same command (finished chunks are kept)")
+                if not stopped and time_budget_s is not None and time.monotonic() - t0 > time_budget_s:
                     stopped = True
+                    cancelled = _cancel_waiting(client, in_flight)
+                    log(f"run_study: time budget of {time_budget_s:g} s reached; {len(pending) + len(cancelled)} "
+                        "chunks left for the next run of the same command (running chunks finish; finished ones "
+                        "are kept)")
                     pending = []
                 top_up()
         finally:
@@ -329,6 +338,18 @@ def run_study(spec: StudySpec, output_dir: str | os.PathLike, *, scheduler: str 
     complete = len(done) == len(chunks)
     results = _assemble(spec, out, points, chunks, done) if done else None
     return StudyResult(results, len(points), len(chunks), computed, reused, failed, complete, time.monotonic() - t0)
+
+
+def _cancel_waiting(client, futures: dict) -> set:
+    """Cancel the submitted chunks (key -> future) no worker has started (a budget stop); their keys."""
+    try:
+        running = {key for stacks in client.call_stack().values() for key in stacks}
+    except Exception:  # noqa: BLE001 - without the call stacks every submitted chunk is left to finish
+        return set()
+    waiting = {key for key, f in futures.items() if key not in running and not f.done()}
+    for key in waiting:
+        futures[key].cancel()
+    return waiting
 
 
 def _write_chunk(out: pathlib.Path, index: int, table) -> None:
