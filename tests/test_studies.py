@@ -189,6 +189,20 @@ def test_killing_a_worker_mid_study_recomputes_the_lost_chunk(tmp_path):
     pd.testing.assert_frame_equal(table, reference.sort_values("point_id").reset_index(drop=True), check_exact=True)
 
 
+def test_a_points_result_does_not_depend_on_the_other_points_of_its_chunk():
+    # Mixed excitation frequencies (the fits' recording interval follows the batch's highest response
+    # frequency) and gains: every point alone gives what it gives among the others, to the last bit.
+    spec = study_from_mapping({**_steady_spec("alone"), "measures": ["steady_amplitude", "settling_time",
+                                                                     "peak_voltage", "suppression"],
+                               "design": {"kind": "grid", "axes": {"frequency_hz": {"values": [17.0, 18.0, 18.6]},
+                                                                   "gain": {"values": [1e-5, 1e-4]}}}})
+    points = expand_design(spec)
+    together = measure_chunk(spec, points)
+    alone = pd.concat([measure_chunk(spec, points.iloc[[i]].reset_index(drop=True)) for i in range(len(points))],
+                      ignore_index=True)
+    pd.testing.assert_frame_equal(together, alone, check_exact=True)
+
+
 def test_fixed_duration_measures_match_the_linear_tail_at_resonance(tmp_path):
     # Right tail alone (left clamped), linear (no cubic, no quadratic damping), exciter at its clamped frequency
     # W, linear velocity feedback G: from rest u = a (1 - exp(-s t)) sin(W t) with s = mu + G/2 and

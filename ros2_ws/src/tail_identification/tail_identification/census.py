@@ -300,9 +300,10 @@ def settle(plant: PlantParameters, cases: Sequence[CaseConfig], initial_states: 
            settings: SimulationSettings = SimulationSettings()) -> SettledStates:
     """Integrate every initial condition (one case each) until its response settles (module docstring).
 
-    Each trajectory's outcome depends only on its own case and initial state, never on the others
-    in its batch (the batch engine is elementwise): the census of a set of points is the union of
-    the censuses of its parts.
+    Each trajectory's outcome depends only on its own case and initial state and on the batch's highest
+    response frequency (which sets the fits' recording interval), never otherwise on the others in its
+    batch (the batch engine is elementwise): the census of a set of points at one frequency is the
+    union of the censuses of its parts.
     """
     initial_states = np.asarray(initial_states, dtype=float)
     cases = list(cases)

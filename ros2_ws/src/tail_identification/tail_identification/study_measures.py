@@ -5,7 +5,8 @@
 results. Two engines, chosen by the measures (they do not mix in one study):
 
 **ODE** (the batch engine ``tail_plant_sim.integrator.integrate``, every point of a chunk that
-shares a plant in one batch, each point its own case -- law, gain, F, frequency -- and initial state):
+shares a plant and a response frequency in one batch -- the fits' recording interval follows it --,
+each point its own case -- law, gain, F -- and initial state):
 
 * ``attractor_class`` -- the census's own settling and classification
   (:func:`tail_identification.census.settle` and :meth:`~tail_identification.census.SettledStates.labels`:
@@ -116,11 +117,11 @@ def open_loop_case(case: CaseConfig) -> CaseConfig:
 
 
 def _initial(spec, row: Any) -> np.ndarray:
-    s, v = spec.initial_strain_ue, spec.initial_velocity_ue_per_s
-    return np.array([float(_row_value(row, "right_strain_ue", s[0])), float(_row_value(row, "right_velocity_ue_per_s",
-                                                                                        v[0])),
-                     float(_row_value(row, "left_strain_ue", s[1])), float(_row_value(row, "left_velocity_ue_per_s",
-                                                                                       v[1]))])
+    """(u1, v1, u2, v2) of one design point: the study's initial state with the point's axis values."""
+    (s1, s2), (v1, v2) = spec.initial_strain_ue, spec.initial_velocity_ue_per_s
+    return np.array([float(_row_value(row, name, default)) for name, default in (
+        ("right_strain_ue", s1), ("right_velocity_ue_per_s", v1), ("left_strain_ue", s2),
+        ("left_velocity_ue_per_s", v2))])
 
 
 def check_design(spec, points) -> None:
@@ -151,11 +152,16 @@ def measure_chunk(spec, points):
         return _identification_chunk(spec, points)
     cache: dict = {}
     plant_cols = [c for c in points.columns if c == "plant" or c.startswith("plant.")]
-    groups = points.groupby(plant_cols, sort=False, dropna=False) if plant_cols else [(None, points)]
+    cases_all = {i: point_case(spec, row) for i, row in points.iterrows()}
+    # One batch per plant and recording rate: the fits' sampling interval follows the batch's highest
+    # response frequency, so points are batched only with points of the same one (a point's result then
+    # never depends on which other points share its chunk).
+    keys = points[plant_cols].astype(str).agg("|".join, axis=1) if plant_cols else pd.Series("", index=points.index)
+    keys = keys + "|" + pd.Series({i: f"{_recording_frequency_rad_s(c):.12g}" for i, c in cases_all.items()})
     parts = []
-    for _, group in groups:
+    for _, group in points.groupby(keys, sort=False):
         plant = point_plant(spec, group.iloc[0], cache)
-        cases = [point_case(spec, row) for _, row in group.iterrows()]
+        cases = [cases_all[i] for i in group.index]
         states = np.array([_initial(spec, row) for _, row in group.iterrows()])
         columns: dict[str, Any] = {"point_id": group["point_id"].to_numpy()}
         if "attractor_class" in spec.measures:
@@ -164,6 +170,12 @@ def measure_chunk(spec, points):
             columns.update(_fixed_columns(plant, cases, states, spec))
         parts.append(pd.DataFrame(columns))
     return pd.concat(parts, ignore_index=True).sort_values("point_id", kind="stable").reset_index(drop=True)
+
+
+def _recording_frequency_rad_s(case: CaseConfig) -> float:
+    """The highest response frequency of a batch of this case alone (``CaseBatch.response_frequencies_rad_s``)."""
+    omega = 2.0 * math.pi * case.frequency_hz
+    return omega if case.excitation == "primary" or case.control == "ppf" else 0.5 * omega
 
 
 # -- ODE: the census's classification ----------------------------------------------------------------

@@ -136,6 +136,9 @@ def _atomic_write(path: pathlib.Path, write: Callable[[str], None]) -> None:
         write(tmp)
         with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's file is private; these are ordinary output files
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
