@@ -103,7 +103,15 @@ def run_node(name: str, factory: Callable, args=None, exit_code: Callable | None
     from rclpy.executors import ExternalShutdownException
 
     from ..errors import ConfigError
+    from ..security import check_process_security
 
+    try:  # (a bad keystore or enclave: one line here, not rcl's error from inside the node's creation)
+        warning = check_process_security(sys.argv if args is None else args)
+    except ConfigError as err:
+        print(f"[{name}] error: {err}", file=sys.stderr)
+        return 2
+    if warning:
+        print(f"[{name}] warning: {warning}", file=sys.stderr)
     rclpy.init(args=args)
     node = None
     executor = None

@@ -1,0 +1,1 @@
+"""The package's commands (thin: parse, call the API, print)."""
