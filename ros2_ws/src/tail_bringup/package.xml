@@ -15,6 +15,7 @@
   <exec_depend>tail_bags</exec_depend>
   <exec_depend>tail_identification</exec_depend>
   <exec_depend>tail_analysis</exec_depend>
+  <exec_depend>tail_security</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>

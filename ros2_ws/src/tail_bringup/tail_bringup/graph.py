@@ -9,6 +9,15 @@ executor (the default bring-up, and what the tests use; docs/node_graph.md).
 Both take the same description, a :class:`~tail_bringup.graph_spec.GraphSpec`
 (the plant, the excitation generator or none, each tail's controller or
 none), and start the same nodes with the same parameters (:func:`node_specs`).
+
+With DDS-Security (``security``, a :class:`tail_security.bringup.Security`)
+:class:`ProcessGraph` checks the keystore, every enclave it needs and the
+middleware's plugins first (one line, nothing started), then runs each node in
+its enclave (``--ros-args --enclave``, :attr:`NodeSpec.enclave`) with the
+``ROS_SECURITY_*`` environment. The in-process graph has no such option: its
+nodes share one DDS participant, which has one identity -- a process that
+holds several enclaves' keys is all of them -- so a secured rig runs every
+node in its own process.
 """
 
 from __future__ import annotations
@@ -24,6 +33,7 @@ from typing import Any, Callable, Mapping
 import rclpy
 from rclpy.parameter import Parameter
 
+from tail_common.access_policy import enclave_of_node
 from tail_common.ros.collector import SampleCollector
 from tail_common.ros.node_main import make_executor
 from tail_common.topics import tail_namespace
@@ -51,9 +61,12 @@ def _value_text(value: Any) -> str:
     return str(value)
 
 
-def ros_args(params: Mapping[str, Any], namespace: str | None = None, use_sim_time: bool = False) -> list[str]:
-    """Command-line ``--ros-args`` for an executable with these parameters."""
+def ros_args(params: Mapping[str, Any], namespace: str | None = None, use_sim_time: bool = False,
+             enclave: str | None = None) -> list[str]:
+    """Command-line ``--ros-args`` for an executable with these parameters (in ``enclave`` when given)."""
     args = ["--ros-args"]
+    if enclave:
+        args += ["--enclave", enclave]
     if namespace:
         args += ["-r", f"__ns:={namespace}"]
     if use_sim_time:
@@ -175,6 +188,10 @@ def executable_path(package: str, executable: str) -> str:
     return path
 
 
+#: Node names that differ from their executable's.
+NODE_NAMES = {"identification_node": "identification"}
+
+
 @dataclasses.dataclass(frozen=True)
 class NodeSpec:
     """One process of the graph: what ``ros2 run`` / a launch file would start."""
@@ -185,6 +202,16 @@ class NodeSpec:
     namespace: str | None
     parameters: dict
     use_sim_time: bool
+
+    @property
+    def node_name(self) -> str:
+        """The fully qualified name of the node the process runs."""
+        return f"{self.namespace or ''}/{NODE_NAMES.get(self.executable, self.executable)}"
+
+    @property
+    def enclave(self) -> str:
+        """The DDS-Security enclave the process runs in (:mod:`tail_common.access_policy`)."""
+        return enclave_of_node(self.node_name)
 
 
 def node_specs(spec: GraphSpec) -> list[NodeSpec]:
@@ -209,18 +236,25 @@ class ProcessGraph:
 
     Started processes are always stopped by :meth:`close` (SIGINT, then
     SIGTERM, then SIGKILL), also when the graph is left by an exception.
+    With ``security`` each node runs in its enclave (module docstring).
     """
 
-    def __init__(self, spec: GraphSpec, env: Mapping[str, str] | None = None, log_dir: str | None = None):
+    def __init__(self, spec: GraphSpec, env: Mapping[str, str] | None = None, log_dir: str | None = None,
+                 security=None):
         self.spec = spec
         self.env = dict(os.environ if env is None else env)
         self.log_dir = log_dir
         self.processes: dict[str, subprocess.Popen] = {}
         self._logs: list = []
+        nodes = node_specs(spec)
+        if security is not None:
+            security.check([node.enclave for node in nodes])
+            self.env = security.environment(self.env)
         try:
-            for node in node_specs(spec):
+            for node in nodes:
                 self._start(node.name, node.package, node.executable,
-                            ros_args(node.parameters, node.namespace, node.use_sim_time))
+                            ros_args(node.parameters, node.namespace, node.use_sim_time,
+                                     node.enclave if security is not None else None))
         except BaseException:
             self.close()
             raise

@@ -17,7 +17,7 @@ def launch_description(kind: type, nodes: Callable, defaults: dict[str, str] | N
 
     ``defaults`` overrides declared defaults (``record.launch.py``: ``record:=true``). The plant's exit
     (:data:`~tail_bringup.launch_arguments.END_OF_RUN_PROCESS`) emits ``Shutdown``: the launch ends with
-    the run.
+    the run. With a ``keystore`` argument each node runs in its enclave (:func:`launch_security`).
     """
     from launch import LaunchDescription
     from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
@@ -26,16 +26,21 @@ def launch_description(kind: type, nodes: Callable, defaults: dict[str, str] | N
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
-    from .launch_arguments import END_OF_RUN_PROCESS, arguments_from_strings, declared_arguments
+    from .launch_arguments import END_OF_RUN_PROCESS, arguments_from_strings, declared_arguments, launch_security
 
     declared = declared_arguments(kind)
 
     def start(context):
         values = {name: LaunchConfiguration(name).perform(context) for name, _, _ in declared}
+        arguments = arguments_from_strings(kind, values)
+        specs = nodes(arguments)
+        security = launch_security(arguments, specs)  # (each node in its enclave; None: security off)
         actions = []
-        for spec in nodes(arguments_from_strings(kind, values)):
+        for spec in specs:
+            secure = {} if security is None else {"ros_arguments": security.ros_arguments(spec.enclave),
+                                                  "additional_env": security.environment({})}
             node = Node(package=spec.package, executable=spec.executable, namespace=spec.namespace, output="screen",
-                        parameters=[{**spec.parameters, "use_sim_time": spec.use_sim_time}])
+                        parameters=[{**spec.parameters, "use_sim_time": spec.use_sim_time}], **secure)
             actions.append(node)
             if spec.name == END_OF_RUN_PROCESS:
                 actions.append(RegisterEventHandler(OnProcessExit(

@@ -38,7 +38,7 @@ from .graph import NodeSpec, node_specs
 from .graph_spec import ControllerSpec, GraphSpec, PlantSpec
 
 __all__ = ["RigLaunchArguments", "IdentificationLaunchArguments", "END_OF_RUN_PROCESS", "declared_arguments",
-           "arguments_from_strings", "launch_nodes", "identification_launch_nodes"]
+           "arguments_from_strings", "launch_nodes", "identification_launch_nodes", "launch_security"]
 
 #: The process whose exit ends a launch.
 END_OF_RUN_PROCESS = "plant_simulator"
@@ -71,6 +71,8 @@ class RigLaunchArguments:
     record: bool = param(False, description="also record every rig topic into a bag")
     bag: str = param("", description="bag to record into (must not exist); empty = bags/rig_<UTC time>")
     identification: bool = param(False, description="also start the identification node (live runs)")
+    keystore: str = param("", description="DDS-Security keystore (tail_keystore create DIR): each node runs in its "
+                          "enclave, Enforce mode; empty = security off")
 
     def __post_init__(self) -> None:
         validate(self)
@@ -90,6 +92,8 @@ class IdentificationLaunchArguments:
                             "simulated plant); empty = the shipped ones")
     bag: str = param("", description="bag to record into (must not exist); empty = "
                      "bags/identification_<experiment>_<UTC time>")
+    keystore: str = param("", description="DDS-Security keystore (tail_keystore create DIR): each node runs in its "
+                          "enclave, Enforce mode; empty = security off")
 
     def __post_init__(self) -> None:
         validate(self)
@@ -197,3 +201,18 @@ def identification_launch_nodes(args: IdentificationLaunchArguments,
     graph = GraphSpec(PlantSpec.from_parameters(plant), GeneratorSettings(program_file=str(program_file)),
                       {t: ControllerSpec({"law": "zero"}) for t in TAILS})
     return [_recorder(args.bag or _default_bag(f"identification_{experiment.name}"))] + node_specs(graph)
+
+
+def launch_security(args, nodes: list[NodeSpec]):
+    """The launch's :class:`~tail_security.bringup.Security` (None without ``keystore``), checked for ``nodes``.
+
+    Checked before any process starts: the keystore, every node's enclave and the middleware's plugins, each
+    failure one line.
+    """
+    if not args.keystore:
+        return None
+    from tail_security.bringup import Security
+
+    security = Security(pathlib.Path(args.keystore))
+    security.check([node.enclave for node in nodes])
+    return security

@@ -38,6 +38,7 @@ import time
 import numpy as np
 
 from tail_bags.reader import read_bag
+from tail_common.access_policy import ENCLAVES
 from tail_common.config import param, validate
 from tail_common.errors import ConfigError
 from tail_common.parameters import TAILS
@@ -101,12 +102,25 @@ class MainJobSpec:
     neural_reference: str = param("zero", description="reference model of the neurocontroller in the neural mode",
                                   choices=NEURAL_REFERENCES)
     domain_id: int = param(-1, description="ROS domain id; -1 = the environment's ROS_DOMAIN_ID", ge=-1, le=232)
+    keystore: str = param("", description="DDS-Security keystore (tail_keystore create DIR): every node in its own "
+                          "process and its enclave, Enforce mode (implies processes); empty = security off")
 
     def __post_init__(self) -> None:
         validate(self)
+        if self.keystore:
+            object.__setattr__(self, "processes", True)  # (an in-process graph is one participant, one identity)
         if not self.min_duration_s <= self.max_duration_s:
             raise ConfigError(f"min_duration_s = {self.min_duration_s:g} must be <= max_duration_s = "
                               f"{self.max_duration_s:g}")
+
+    @property
+    def security(self):
+        """The runs' :class:`tail_security.bringup.Security` (None: security off)."""
+        if not self.keystore:
+            return None
+        from tail_security.bringup import Security
+
+        return Security(pathlib.Path(self.keystore))
 
     @property
     def ros_domain_id(self) -> int | None:
@@ -119,6 +133,8 @@ def run_main_job(spec: MainJobSpec) -> dict:
     out = pathlib.Path(spec.output_dir)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"output directory {out} is a file; give a directory (--output-dir)")
+    if spec.security is not None:  # (before any work: the keystore, every enclave, the middleware's plugins)
+        spec.security.check(ENCLAVES)
     out.mkdir(parents=True, exist_ok=True)
     program = parametric_resonance_program(spec.amplitude_g, spec.frequency_hz, spec.pluck_tail,
                                            spec.pluck_ue, spec.pluck_at_s)
@@ -164,7 +180,8 @@ def _run_graph(spec: MainJobSpec, out: pathlib.Path, program_file: pathlib.Path,
 
     bag_path = pathlib.Path(spec.bag_dir) / f"main_job_{run_name}_{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}"
     run = record_run(graph, Recording(bag_path, spec.max_duration_s, processes=spec.processes, collect=True,
-                                      log_dir=out / log_folder), domain_id=spec.ros_domain_id, stop=check)
+                                      log_dir=out / log_folder, security=spec.security),
+                     domain_id=spec.ros_domain_id, stop=check)
     # The report is built from the bag, not from the live collector: what was recorded is what is reported,
     # cut where the response had settled -- the same rig time whatever the machine's load made the live
     # collector see, and so the same figures.

@@ -61,7 +61,7 @@ def run_identification(spec, out: pathlib.Path) -> dict:
         # Zero-law controllers: open loop, and they take the plan's rate from the rig's description.
         graph = GraphSpec(PlantSpec.from_parameters(experiment.rig), GeneratorSettings(program_file=str(program_file)),
                           {t: ControllerSpec({"law": "zero"}) for t in TAILS})
-        run = record_run(graph, Recording(bag, experiment.duration_s, processes=spec.processes,
+        run = record_run(graph, Recording(bag, experiment.duration_s, processes=spec.processes, security=spec.security,
                                           log_dir=out / f"logs_identification_{experiment.name}"),
                          domain_id=spec.ros_domain_id)
         if run.fault:

@@ -76,7 +76,7 @@ def run_neural_comparison(spec, program_file: pathlib.Path) -> dict:
         plant = PlantSpec.from_parameters({"rig.seed": spec.seed, "rig.sample_rate_hz": NEURAL_SAMPLE_RATE_HZ})
         graph = GraphSpec(plant,
                           GeneratorSettings(program_file=str(program_file)), {t: ControllerSpec(params) for t in TAILS})
-        run = record_run(graph, Recording(bag, spec.min_duration_s, processes=spec.processes,
+        run = record_run(graph, Recording(bag, spec.min_duration_s, processes=spec.processes, security=spec.security,
                                           log_dir=out / f"logs_neural_{name}"), domain_id=spec.ros_domain_id)
         result = {**_steady(bag, response_hz), "wall_time_s": run.wall_s, "fault": run.fault, "bag": str(bag)}
         summary["runs"][name] = result

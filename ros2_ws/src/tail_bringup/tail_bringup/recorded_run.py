@@ -32,10 +32,15 @@ then builds its report from the bag with :func:`~tail_bags.reader.read_bag`.
 * The plant waits at start until every strain topic has all its
   subscribers (controller, recorder, collector) -- ``min_strain_subscribers``
   -- so the bag starts at sample 0.
+* With ``security`` (processes only: :mod:`tail_bringup.graph`) every process
+  runs in its enclave -- the recorder in ``/tail_rig/recorder``, this
+  process's monitor in ``/tail_rig/monitor`` -- after one check of the
+  keystore, the enclaves and the middleware's plugins.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -47,6 +52,7 @@ from typing import Any, Callable, Mapping
 
 from tail_bags.recorder import BagRecorderNode, RecorderSettings, node_parameters, spin_until_quiet
 from tail_bags.writer import WriterStats
+from tail_common.access_policy import ENCLAVE_ROOT, enclave_of_node
 from tail_common.config import from_mapping, to_mapping
 from tail_common.errors import BagError
 from tail_common.parameters import TAILS
@@ -59,6 +65,8 @@ from .graph_spec import GraphSpec
 
 __all__ = ["Recording", "RecordedRun", "record_run", "start_recorder_process", "wait_for_recorder"]
 
+#: The enclave of this process's monitor (and collector) in a secured run.
+MONITOR_ENCLAVE = f"{ENCLAVE_ROOT}/monitor"
 #: A recorder that has not seen a message for this long (wall s) after the plant finished has everything.
 QUIET_S = 0.3
 #: Wall time (s) the recorder may take, after the run, to hold every node's parameters and every sample.
@@ -80,6 +88,7 @@ class Recording:
     experiment_file : a YAML file the recorder stores in the metadata
     log_dir : folder for the processes' logs (None: no logs)
     timeout_s : wall-clock limit of the run (None = none)
+    security : a :class:`tail_security.bringup.Security`: every node in its enclave (needs ``processes``)
     """
 
     bag_path: pathlib.Path
@@ -91,6 +100,7 @@ class Recording:
     experiment_file: str | None = None
     log_dir: pathlib.Path | None = None
     timeout_s: float | None = None
+    security: Any = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "bag_path", pathlib.Path(self.bag_path))
@@ -98,6 +108,9 @@ class Recording:
             object.__setattr__(self, "log_dir", pathlib.Path(self.log_dir))
         if not self.duration_s > 0:
             raise BagError(f"recording duration_s = {self.duration_s!r} must be > 0 s")
+        if self.security is not None and not self.processes:
+            raise BagError("a secured recording runs every node in its own process (an in-process graph is one DDS "
+                           "participant, one identity): set processes")
         self.recorder_settings()  # checked now
 
     def recorder_settings(self) -> RecorderSettings:
@@ -213,6 +226,10 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
     env = dict(os.environ)
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
+    security = recording.security
+    if security is not None:
+        security.check([MONITOR_ENCLAVE, enclave_of_node("/bag_recorder")])  # (ProcessGraph checks its nodes')
+        env = security.environment(env)
     collect, timeout_s, log_dir = recording.collect, recording.timeout_s, recording.log_dir
     bag_path = recording.bag_path
     if log_dir:
@@ -222,7 +239,9 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
     wall0 = time.monotonic()
     deadline = None if timeout_s is None else wall0 + timeout_s
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id)
+    with _environment(env if security is not None else None):  # (rcl reads ROS_SECURITY_* of this process)
+        rclpy.init(context=context, domain_id=domain_id,
+                   args=None if security is None else ["--ros-args", *security.ros_arguments(MONITOR_ENCLAVE)])
     monitor = SampleCollector(context=context) if collect else Node("experiment_monitor", context=context)
     rig_time = [0.0]
     monitor.create_subscription(ClockMsg, "/clock", lambda m: rig_time.__setitem__(0, ns_from_stamp(m.clock) * 1e-9),
@@ -239,12 +258,13 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
     executor = make_executor(context)
     executor.add_node(monitor)
     log = open(log_dir / "bag_recorder.log", "wb") if log_dir else subprocess.DEVNULL
-    recorder = start_recorder_process(recording.recorder_parameters(), env, log)
+    recorder = start_recorder_process(recording.recorder_parameters(), env, log,
+                                      enclave=None if security is None else enclave_of_node("/bag_recorder"))
     stopped = False
     fault = None
     try:
         wait_for_recorder(monitor, executor, recorder, 30.0)
-        with ProcessGraph(graph, env=env, log_dir=str(log_dir) if log_dir else None) as processes:
+        with ProcessGraph(graph, env=env, log_dir=str(log_dir) if log_dir else None, security=security) as processes:
             plant_proc = processes.processes["plant_simulator"]
             while not plant_end and plant_proc.poll() is None:
                 executor.spin_once(timeout_sec=0.05)
@@ -322,9 +342,9 @@ def _wait_for_recorder_to_catch_up(node, executor, process: subprocess.Popen, fq
 
 
 def start_recorder_process(params: Mapping[str, Any], env: Mapping[str, str], output=subprocess.DEVNULL,
-                           name: str | None = None) -> subprocess.Popen:
-    """Start the installed ``bag_recorder`` with these parameters (and node name), in its own session."""
-    args = ros_args(params)
+                           name: str | None = None, enclave: str | None = None) -> subprocess.Popen:
+    """Start the installed ``bag_recorder`` with these parameters (node name, enclave), in its own session."""
+    args = ros_args(params, enclave=enclave)
     if name:
         args[1:1] = ["-r", f"__node:={name}"]
     return subprocess.Popen([executable_path("tail_bags", "bag_recorder"), *args], env=dict(env),
@@ -344,3 +364,19 @@ def wait_for_recorder(node, executor, process: subprocess.Popen, timeout_s: floa
         if time.monotonic() > deadline:
             raise TimeoutError(f"bag_recorder did not subscribe within {timeout_s:g} s")
         executor.spin_once(timeout_sec=0.05)
+
+
+@contextlib.contextmanager
+def _environment(env: Mapping[str, str] | None):
+    """This process's environment replaced by ``env`` inside the block (None: unchanged)."""
+    if env is None:
+        yield
+        return
+    saved = dict(os.environ)
+    os.environ.clear()
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
