@@ -25,6 +25,7 @@ from typing import Any, Mapping
 import yaml
 
 from .errors import ConfigError
+from .files import load_yaml_file
 
 __all__ = [
     "param",
@@ -243,13 +244,7 @@ def load_document(path: str | pathlib.Path) -> dict[str, Any]:
     or a plain mapping.
     """
     path = pathlib.Path(path)
-    if not path.is_file():
-        raise ConfigError(f"configuration file {path} does not exist; pass an existing YAML file")
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        first = str(err).splitlines()[0] if str(err) else "parse error"
-        raise ConfigError(f"{path} is not valid YAML ({first}); fix the syntax") from None
+    doc = load_yaml_file(path, "configuration file")
     if not isinstance(doc, Mapping):
         raise ConfigError(f"{path} must hold a YAML mapping, got {type(doc).__name__}")
     if len(doc) == 1:

@@ -9,8 +9,12 @@ publishes one :class:`RigDescription` at start on ``/rig/description``
   identification its gain and phase);
 * the **strain channels' full scale** (what a fit treats as clipped);
 * the **clamped tail** (which experiment a run is: a tail held fixed to identify the other);
-* the **hardware limits** of the actuators: the shaker's largest base acceleration;
-* a **session id** naming this run of the rig.
+* the **hardware limits**: the PZT amplifiers' largest voltage and slew rate, the shaker's largest base
+  acceleration (every controller limit is bounded by them; the plant or bridge clips and counts anything
+  beyond them: :mod:`tail_common.actuator_limits`);
+* a **session id** naming this run of the rig, and when it started (wall clock): every message that
+  must not cross from one graph to another carries the session id (:mod:`tail_common.session`), and of
+  two rigs on one domain the later one refuses to start.
 
 Controllers design their discrete laws for the description's rate and refuse
 to start when told another one; the recorder stores the description with
@@ -28,6 +32,7 @@ from .config import from_mapping, param, to_mapping, validate
 from .errors import ConfigError
 from .json_documents import decode_document, encode_document
 from .parameters import TAILS
+from .session import check_session_id
 
 __all__ = ["SCHEMA", "Sampling", "RigDescription", "encode", "decode", "check_rate_matches"]
 
@@ -57,12 +62,17 @@ class RigDescription:
     strain_full_scale_ue: float = param(description="strain channels clip at +/- this", unit="ue", gt=0.0)
     clamped_tail: str = param(description="tail held fixed (none, right, left)", choices=("none",) + TAILS)
     max_base_accel_g: float = param(description="the shaker's largest base acceleration", unit="g", gt=0.0)
+    max_pzt_voltage_v: float = param(description="the PZT amplifiers' largest output, +/-", unit="V", gt=0.0)
+    max_pzt_slew_v_per_s: float = param(description="the PZT amplifiers' largest slew rate", unit="V/s", gt=0.0)
+    session_started_unix_ns: int = param(0, description="wall-clock time the session started (orders two rigs on "
+                                         "one domain)", unit="ns", ge=0)
 
     def __post_init__(self) -> None:
         validate(self)
         check_sample_rate_hz(self.sample_rate_hz)
         if not self.session_id:
             raise ConfigError("rig description: session_id is empty; the rig must name its session")
+        check_session_id(self.session_id, "rig description session_id")
 
     @property
     def sample_period_ns(self) -> int:

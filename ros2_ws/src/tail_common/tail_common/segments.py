@@ -13,7 +13,14 @@ yet.
 On the wire a segment is a versioned JSON document in a ``std_msgs/String``
 (common_interfaces has no structured type for it, and the project uses no
 custom interfaces). It is a low-rate control-plane message (one per sweep
-step); :func:`decode` rejects unknown fields and wrong types.
+step). Text from the topic is untrusted: :func:`decode` turns anything that
+is not a valid segment -- not JSON, too long or too deeply nested
+(:func:`tail_common.json_documents.decode_document`), an unknown or missing
+field, a value of the wrong type, a non-finite number, an event outside its
+segment -- into one :class:`ConfigError`, never another exception, so a node
+drops and counts it. A segment names the session it belongs to
+(``session_id``, :mod:`tail_common.session`); empty in a ROS-free
+simulation.
 """
 
 from __future__ import annotations
@@ -21,9 +28,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import typing
 from typing import Any, Callable
 
 from .errors import ConfigError
+from .json_documents import decode_document
+from .parameters import TAILS
 
 __all__ = [
     "SCHEMA",
@@ -48,6 +58,11 @@ WAVEFORMS = ("zero", "sine", "samples")
 EVENT_KINDS = ("pluck", "hammer", "controller")
 #: end_ns of a segment that lasts until the next one arrives (the program's end).
 OPEN_END = -1
+#: Most events one segment may carry, longest hammer pulse and largest time (ns, ~3000 years) a segment
+#: may name: beyond them a document is not a program's (the programs' own limits are far below).
+MAX_EVENTS = 100_000
+MAX_HAMMER_S = 1.0
+MAX_NS = 10**20
 
 
 @dataclasses.dataclass(frozen=True)
@@ -122,6 +137,7 @@ class Segment:
     samples_g: tuple = ()
     events: tuple = ()
     step: StepInfo | None = None
+    session_id: str = ""
 
     def covers(self, t_ns: int) -> bool:
         """True if rig time ``t_ns`` falls inside the segment."""
@@ -165,45 +181,86 @@ def _strict(cls, data: Any, where: str):
     names = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(names))
     if unknown:
-        raise ConfigError(f"{where}: unknown field {unknown[0]!r} (schema {SCHEMA})")
+        raise ConfigError(f"{where}: unknown field {unknown[0]!r:.60} (schema {SCHEMA})")
     missing = [n for n, f in names.items() if n not in data and f.default is dataclasses.MISSING]
     if missing:
         raise ConfigError(f"{where}: missing field {missing[0]!r} (schema {SCHEMA})")
+    hints = typing.get_type_hints(cls)
+    for name, value in data.items():
+        _check_type(value, hints[name], f"{where} field {name!r}")
     return data
 
 
+def _check_type(value: Any, annotation: Any, where: str) -> None:
+    """Refuse a JSON value that is not of the field's type (bool is no number; numbers must be finite)."""
+    if annotation is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ConfigError(f"{where} must be a finite number")
+    elif annotation is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where} must be an integer")
+    elif annotation is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where} must be a string")
+    elif annotation is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} must be true or false")
+    elif annotation is tuple:
+        if not isinstance(value, list):
+            raise ConfigError(f"{where} must be a list")
+    elif value is not None:  # ``X | None``: a nested object or a tri-state
+        args = [a for a in typing.get_args(annotation) if a is not type(None)]
+        if args == [bool] and not isinstance(value, bool):
+            raise ConfigError(f"{where} must be true, false or null")
+        if args and dataclasses.is_dataclass(args[0]) and not isinstance(value, dict):
+            raise ConfigError(f"{where} must be a JSON object or null")
+
+
+def _numbers(values: Any, where: str, count: int | None = None) -> tuple:
+    if not isinstance(values, list) or (count is not None and len(values) != count):
+        raise ConfigError(f"{where} must be a list of {count if count is not None else 'some'} finite numbers")
+    for x in values:
+        _check_type(x, float, where)
+    return tuple(float(x) for x in values)
+
+
 def _event(doc: dict) -> Event:
-    parameters = doc.get("parameters", ())
+    parameters = doc.get("parameters", [])
     if not isinstance(parameters, list) or not all(isinstance(p, list) and len(p) == 2 for p in parameters):
         raise ConfigError("excitation segment event parameters must be a list of [name, value] pairs")
     return Event(**{**doc, "parameters": tuple((name, value) for name, value in parameters)})
 
 
-def decode(text: str) -> Segment:
-    """Parse and check a segment; raises :class:`ConfigError` with a one-line reason."""
+def decode(text: Any) -> Segment:
+    """Parse and check a segment; raises :class:`ConfigError` with a one-line reason for anything else."""
+    doc = decode_document(text, SCHEMA, "excitation segment")
     try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as err:
-        raise ConfigError(f"excitation segment is not JSON ({err.msg})") from None
-    if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
-        found = doc.get("schema") if isinstance(doc, dict) else None
-        raise ConfigError(f"excitation segment has schema {found!r}, expected {SCHEMA!r}")
-    doc = dict(doc)
-    del doc["schema"]
-    _strict(Segment, doc, "excitation segment")
-    events = tuple(_event(_strict(Event, e, "excitation segment event")) for e in doc.get("events", ()))
-    step = doc.get("step")
-    seg = Segment(
-        **{
-            **doc,
-            "tail_gain": tuple(float(x) for x in doc.get("tail_gain", (1.0, 1.0))),
-            "tail_phase_rad": tuple(float(x) for x in doc.get("tail_phase_rad", (0.0, 0.0))),
-            "samples_g": tuple(tuple(float(x) for x in ch) for ch in doc.get("samples_g", ())),
-            "events": events,
-            "step": StepInfo(**_strict(StepInfo, step, "excitation segment step")) if step is not None else None,
-        }
-    )
-    _check(seg)
+        _strict(Segment, doc, "excitation segment")
+        events = doc.get("events", [])
+        if len(events) > MAX_EVENTS:
+            raise ConfigError(f"excitation segment holds {len(events)} events; accepted: at most {MAX_EVENTS}")
+        events = tuple(_event(_strict(Event, e, "excitation segment event")) for e in events)
+        step = doc.get("step")
+        samples = doc.get("samples_g", [])
+        if len(samples) > 2:
+            raise ConfigError("excitation segment samples_g must hold 1 or 2 channels")
+        seg = Segment(
+            **{
+                **doc,
+                "tail_gain": _numbers(doc.get("tail_gain", [1.0, 1.0]), "excitation segment tail_gain", 2),
+                "tail_phase_rad": _numbers(doc.get("tail_phase_rad", [0.0, 0.0]), "excitation segment tail_phase_rad",
+                                           2),
+                "samples_g": tuple(_numbers(ch, "excitation segment samples_g") for ch in samples),
+                "events": events,
+                "step": StepInfo(**_strict(StepInfo, step, "excitation segment step")) if step is not None else None,
+            }
+        )
+        _check(seg)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError, OverflowError, RecursionError, AttributeError, KeyError) as err:
+        # (a shape the checks above do not name; never an exception other than ConfigError)
+        raise ConfigError(f"excitation segment is malformed ({type(err).__name__}: {str(err)[:80]})") from None
     return seg
 
 
@@ -211,6 +268,10 @@ def _check(seg: Segment) -> None:
     for name in ("index", "start_ns", "end_ns", "sample_period_ns"):
         if isinstance(getattr(seg, name), bool) or not isinstance(getattr(seg, name), int):
             raise ConfigError(f"excitation segment field {name!r} must be an integer")
+        if abs(getattr(seg, name)) > MAX_NS:
+            raise ConfigError(f"excitation segment field {name!r} = {getattr(seg, name)} is beyond any rig time")
+    if seg.index < 0 or seg.start_ns < 0:
+        raise ConfigError(f"excitation segment index {seg.index} and start_ns {seg.start_ns} must be >= 0")
     for name in ("amplitude_g", "frequency_hz", "phase_rad"):
         value = getattr(seg, name)
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
@@ -231,9 +292,14 @@ def _check(seg: Segment) -> None:
             raise ConfigError(f"excitation segment {seg.index}: sample blocks must cover the whole segment")
     for e in seg.events:
         if e.kind not in EVENT_KINDS:
-            raise ConfigError(f"excitation event kind {e.kind!r}; accepted: {', '.join(EVENT_KINDS)}")
+            raise ConfigError(f"excitation event kind {e.kind!r:.40}; accepted: {', '.join(EVENT_KINDS)}")
         if not seg.covers(e.t_ns):
             raise ConfigError(f"excitation event at {e.t_ns} ns lies outside segment {seg.index}")
+        if e.kind in ("pluck", "hammer") and e.tail not in TAILS:
+            raise ConfigError(f"excitation {e.kind} event tail {e.tail!r:.40}; accepted: {', '.join(TAILS)}")
+        if e.kind == "hammer" and not (0.0 < e.duration_s <= MAX_HAMMER_S):
+            raise ConfigError(f"excitation hammer event duration_s = {e.duration_s!r} must be in "
+                              f"(0, {MAX_HAMMER_S:g}] s")
         if e.kind == "controller":
             check_controller_event(e.tail, e.enabled, e.parameters, "excitation segment controller event")
 

@@ -30,9 +30,21 @@ code 2). Only then does it join the loop: relative to its namespace
   invalid samples, watchdog trips, power, events -- periodically and at once
   when an invalid sample or a watchdog trip occurs;
 * runs the watchdog on the wall clock: when no strain has arrived for
-  ``safety.watchdog_timeout_s`` it publishes 0 V, stamped 1 ns after the last
-  sample it answered (a command after that sample, answering none: a lockstep
-  plant ignores it, a rig bridge applies it).
+  ``safety.watchdog_timeout_s`` (of the node's own running time: a stall of its
+  process does not count, :mod:`tail_common.supervision`) it ramps the drive to
+  0 V at the slew limit, one command per sample period, each stamped 1 ns after
+  the last sample it answered (commands after that sample, answering none: a
+  lockstep plant counts them and marks its run invalid, a rig bridge applies
+  them); when strain returns the law resumes from wherever the ramp got;
+* accepts a sample only from its own rig (the session id in the frame, bound
+  from the first rig description or the ``session_id`` parameter) and only as
+  the next sample: on the rig's sample grid, after the last one, at most
+  ``safety.watchdog_timeout_s`` ahead (a larger gap means the loop was dead:
+  after a watchdog trip the next sample starts a new sequence). Anything else
+  -- a foreign, off-grid, stale or far-future sample -- is dropped and counted
+  (``/diagnostics`` WARN), never answered and never taken as a sign of life;
+* refuses to start (one line, exit code 2) when its safety limits exceed the
+  rig's hardware limits (the rig description's ``max_pzt_*``).
 
 Parameters: :class:`~tail_controllers.settings.ControllerSetup` (read-only)
 and :class:`~tail_controllers.settings.ControllerSettings` (changeable while
@@ -59,16 +71,19 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import SetBool
 
+from tail_common.actuator_limits import check_within_limits
 from tail_common.config import flatten, to_mapping
 from tail_common.errors import ConfigError
 from tail_common.parameters import TAILS, load_plant_parameters
 from tail_common.rig_description import RigDescription, check_rate_matches
 from tail_common.ros.description import subscribe_rig_description
 from tail_common.ros.node_main import run_node
-from tail_common.ros.parameters import config_from_node, declare_config, declare_value
+from tail_common.ros.parameters import config_from_node, declare_config, declare_value, refuse_undeclared_overrides
 from tail_common.ros.qos import LATCHED_QOS, LOCKSTEP_QOS
 from tail_common.ros.stamps import ns_from_stamp, stamp_from_ns
 from tail_common.segments import decode
+from tail_common.session import check_session_id, frame_session, tag_frame
+from tail_common.supervision import SilenceTimer
 from tail_common.topics import SEGMENTS_TOPIC
 
 from .core import TailControllerCore
@@ -93,8 +108,9 @@ def tail_from_namespace(namespace: str) -> str | None:
 class TailControllerNode(Node):
     """Answers each strain sample of its tail with a stamped, safety-limited command (module docstring)."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, *, wall_clock=time.monotonic, **kwargs):
         super().__init__("tail_controller", **kwargs)
+        self._wall = wall_clock  # monotonic seconds: every wall-clock decision of the node reads it
         tail = declare_value(self, "tail", "", "right or left; empty = from the namespace", read_only=True)
         self.tail = tail or tail_from_namespace(self.get_namespace())
         if self.tail not in TAILS:
@@ -107,6 +123,10 @@ class TailControllerNode(Node):
         self.expected_sample_rate_hz = float(declare_value(
             self, "sample_rate_hz", 0.0, "rig sample rate this controller is started for; 0 = the rig's (from its "
             "description); another rate than the rig's is refused", read_only=True))
+        self.session_id = declare_value(self, "session_id", "", "rig session this controller serves; empty = the "
+                                        "session of the first rig description received", read_only=True)
+        if self.session_id:
+            check_session_id(self.session_id)
         plant = load_plant_parameters(model_file or None)
         declare_config(self, "", default_setup(self.tail, plant), read_only=True)
         declare_config(self, "", default_settings(self.tail, plant), read_only=False)
@@ -126,14 +146,18 @@ class TailControllerNode(Node):
         self._power.header.frame_id = f"{self.tail}_tail_pzt"
         self._last_stamp_ns: int | None = None
         self._pending: list[JointState] = []
-        self._pending_since = 0.0
+        self._segment_wait = SilenceTimer(clock=self._wall)
         self._awaiting_segments = True
         self._watchdog = Watchdog(self.setup.safety.watchdog_timeout_s)
+        self._reacquire = True  # the next valid sample of the session starts a sequence (at start, after a trip)
+        self._ramp_timer = None
         self.counters = {"stale_samples": 0, "bad_segments": 0, "segment_wait_timeouts": 0,
-                         "bad_rig_descriptions": 0}
+                         "bad_rig_descriptions": 0, "foreign_samples": 0, "unexpected_samples": 0,
+                         "foreign_segments": 0, "bad_samples": 0}
         self._reported = (0, 0)  # (invalid samples, applied events) already reported
         self._last_urgent = 0.0
         self._description_sub = subscribe_rig_description(self, self._on_rig_description)
+        refuse_undeclared_overrides(self)
         self.get_logger().info(f"{self.tail} tail: waiting for the rig description")
 
     def _on_rig_description(self, description: RigDescription | None, error: str | None) -> None:
@@ -141,6 +165,11 @@ class TailControllerNode(Node):
         if description is None:
             self.counters["bad_rig_descriptions"] += 1
             self.get_logger().error(f"rejected rig description: {error}")
+            return
+        if self.session_id and description.session_id != self.session_id:
+            self.counters["bad_rig_descriptions"] += 1
+            self.get_logger().warn(f"ignored the rig description of session {description.session_id} "
+                                   f"({description.source}): this controller serves session {self.session_id}")
             return
         if self.rig is not None:
             if description != self.rig:
@@ -150,12 +179,21 @@ class TailControllerNode(Node):
             return
         try:
             check_rate_matches(self.expected_sample_rate_hz, description, f"the {self.tail} controller")
+            check_within_limits(self.setup.safety.voltage_limit_v, self.setup.safety.slew_limit_v_per_s,
+                                description.max_pzt_voltage_v, description.max_pzt_slew_v_per_s,
+                                f"the {self.tail} controller (rig {description.source}, session "
+                                f"{description.session_id})")
             core = TailControllerCore(self.tail, self.setup, self._settings, description)
         except ConfigError as err:  # (ends the process in one line, exit code 2: tail_common.ros.node_main)
             self.fatal_error = err
             return
         self.rig = description
         self.core = core
+        self.session_id = description.session_id
+        self._command.header.frame_id = tag_frame(f"{self.tail}_tail_pzt", self.session_id)
+        self._period_ns = description.sample_period_ns
+        # A sample further ahead than the watchdog time is no next sample: the loop was dead in between.
+        self._max_gap_ns = max(self._period_ns, int(self.setup.safety.watchdog_timeout_s * 1e9))
         self._pub = self.create_publisher(JointState, "command", LOCKSTEP_QOS)
         self._power_pub = self.create_publisher(Vector3Stamped, "power", 10)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -231,6 +269,11 @@ class TailControllerNode(Node):
             self.counters["bad_segments"] += 1
             self.get_logger().error(f"rejected excitation segment: {err}")
             return
+        if segment.session_id != self.session_id:
+            self.counters["foreign_segments"] += 1
+            self.get_logger().warn(f"ignored excitation segment {segment.index} of session {segment.session_id!r}: "
+                                   f"this controller serves session {self.session_id}", throttle_duration_sec=5.0)
+            return
         try:
             self.core.push_segment(segment)
         except ConfigError as err:
@@ -240,7 +283,9 @@ class TailControllerNode(Node):
         self._drain(force=False)
 
     def _on_strain(self, msg: JointState) -> None:
-        now = time.monotonic()
+        if not self._expected(msg):
+            return
+        now = self._wall()
         self._watchdog.feed(now)
         stamp_ns = ns_from_stamp(msg.header.stamp)
         if stamp_ns == self._last_stamp_ns:
@@ -248,16 +293,40 @@ class TailControllerNode(Node):
             return
         newest = ns_from_stamp(self._pending[-1].header.stamp) if self._pending else self._last_stamp_ns
         if newest is not None and stamp_ns <= newest:
-            if stamp_ns < newest:  # (equal: a re-send of the sample that is waiting for its segment)
-                self.counters["stale_samples"] += 1
-            return
+            return  # a re-send of the sample that is waiting for its segment
         if not self._pending and (not self._awaiting_segments or self.core.covers(stamp_ns)):
             self._answer(msg, stamp_ns)  # the usual case: nothing waiting, the segment is here
             return
         if not self._pending:
-            self._pending_since = now
+            self._segment_wait.restart(now)
         self._pending.append(msg)
         self._drain(force=False)
+
+    def _expected(self, msg: JointState) -> bool:
+        """True for a sample of this rig's session that may be the next one (module docstring); else counted."""
+        if frame_session(msg.header.frame_id) != self.session_id:
+            self.counters["foreign_samples"] += 1
+            return False
+        stamp_ns = ns_from_stamp(msg.header.stamp)
+        if stamp_ns < 0 or stamp_ns % self._period_ns:
+            self.counters["bad_samples"] += 1  # (not on the rig's sample grid)
+            return False
+        newest = ns_from_stamp(self._pending[-1].header.stamp) if self._pending else self._last_stamp_ns
+        if newest is None or self._reacquire:
+            # The first sample, or the first after a watchdog trip: a new sequence starts here (an earlier stamp
+            # than the last one too -- a sample that captured the sequence from the future is forgotten).
+            self._reacquire = False
+            if newest is not None and stamp_ns <= newest:
+                self._pending = []
+                self._last_stamp_ns = None
+            return True
+        if stamp_ns < newest:
+            self.counters["stale_samples"] += 1
+            return False
+        if stamp_ns - newest > self._max_gap_ns:
+            self.counters["unexpected_samples"] += 1
+            return False
+        return True
 
     def _drain(self, force: bool) -> None:
         """Answer the waiting samples whose segment has arrived (all of them with ``force``)."""
@@ -267,10 +336,11 @@ class TailControllerNode(Node):
             if not force and self._awaiting_segments and not self.core.covers(stamp_ns):
                 return
             self._pending.pop(0)
-            self._pending_since = time.monotonic()
+            self._segment_wait.restart()
             self._answer(msg, stamp_ns)
 
     def _answer(self, msg: JointState, stamp_ns: int) -> None:
+        self._stop_ramp()
         strain = msg.position[0] if msg.position else math.nan
         voltage = self.core.step(stamp_ns, strain)
         self._command.header.stamp = msg.header.stamp
@@ -305,8 +375,8 @@ class TailControllerNode(Node):
 
     # -- wall-clock supervision -------------------------------------------------------------
     def _tick(self) -> None:
-        now = time.monotonic()
-        if self._pending and now - self._pending_since >= self.setup.segment_wait_s:
+        now = self._wall()
+        if self._pending and self._segment_wait.elapsed(now) >= self.setup.segment_wait_s:
             self.counters["segment_wait_timeouts"] += 1
             t_s = ns_from_stamp(self._pending[0].header.stamp) * 1e-9
             self.get_logger().warn(f"no excitation segment covers t = {t_s:.4f} s after "
@@ -315,26 +385,46 @@ class TailControllerNode(Node):
             self._drain(force=True)
         if self._watchdog.expired(now):
             self.core.watchdog_trip()
+            self._reacquire = True
             if self._last_stamp_ns is not None:  # (before the first answer the actuator is at 0 V already)
-                zero = JointState(name=list(self._command.name), effort=[0.0])
-                zero.header.frame_id = self._command.header.frame_id
-                zero.header.stamp = stamp_from_ns(self._last_stamp_ns + 1)
-                self._pub.publish(zero)
-            self.get_logger().warn(f"no strain for {self.setup.safety.watchdog_timeout_s:g} s: commanding 0 V")
+                self._ramp_timer = self.create_timer(self.core.period_s, self._ramp_step,
+                                                     clock=Clock(clock_type=ClockType.STEADY_TIME))
+                self._ramp_step()
+            self.get_logger().warn(f"no strain for {self.setup.safety.watchdog_timeout_s:g} s: ramping to 0 V at "
+                                   f"{self.setup.safety.slew_limit_v_per_s:g} V/s")
             self._publish_diagnostics()
+
+    def _ramp_step(self) -> None:
+        """One command of the watchdog's way to 0 V (one slew step), stamped 1 ns after the last sample."""
+        voltage = self.core.watchdog_ramp()
+        zero = JointState(name=list(self._command.name), effort=[voltage])
+        zero.header.frame_id = self._command.header.frame_id
+        zero.header.stamp = stamp_from_ns(self._last_stamp_ns + 1)
+        self._pub.publish(zero)
+        if voltage == 0.0:
+            self._stop_ramp()
+
+    def _stop_ramp(self) -> None:
+        if self._ramp_timer is not None:
+            self.destroy_timer(self._ramp_timer)
+            self._ramp_timer = None
 
     def _publish_diagnostics(self) -> None:
         status = self.core.status()
         s = self.core.safety
         if self._watchdog.tripped:
             level, message = DiagnosticStatus.ERROR, "strain stopped: 0 V (watchdog)"
-        elif s.invalid_samples or self.core.rejected_events or self.counters["bad_segments"]:
-            level, message = DiagnosticStatus.WARN, "invalid strain or rejected events/segments; see counters"
+        elif s.invalid_samples or self.core.rejected_events or any(
+                self.counters[k] for k in ("bad_segments", "foreign_segments", "foreign_samples", "unexpected_samples",
+                                           "stale_samples", "bad_samples")):
+            level, message = DiagnosticStatus.WARN, "invalid strain or rejected samples/events/segments; see counters"
         elif s.amplitude_limit_hits:
             level, message = DiagnosticStatus.WARN, "voltage limited; see saturation_time_s"
         else:
             level, message = DiagnosticStatus.OK, "running"
-        values = {**status, **self.counters, "voltage_limit_v": self.setup.safety.voltage_limit_v}
+        values = {**status, **self.counters, "voltage_limit_v": self.setup.safety.voltage_limit_v,
+                  "session_id": self.session_id, "stalls": self._watchdog.stalls,
+                  "longest_stall_s": f"{self._watchdog.longest_stall_s:.3f}"}
         msg = DiagnosticArray(status=[DiagnosticStatus(
             level=level, name=f"tail_controller: {self.tail}", message=message, hardware_id=f"{self.tail}_tail_pzt",
             values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])])

@@ -228,7 +228,8 @@ class TailControllerCore:
         else:
             if t_ns - self._last_t_ns != self.period_ns:
                 self.irregular_intervals += 1
-            interval_s = (t_ns - self._last_t_ns) * 1e-9
+            # (a sequence that starts again earlier -- the node re-acquiring after a watchdog trip -- counts one period)
+            interval_s = (t_ns - self._last_t_ns) * 1e-9 if t_ns > self._last_t_ns else self.period_s
         while self._events and self._events[0].t_ns <= t_ns:
             self._apply(self._events.popleft())
         valid = self.safety.strain_is_valid(strain_ue)
@@ -258,7 +259,9 @@ class TailControllerCore:
         else:
             self._gate = max(0.0, self._gate - ramp)
         self.law_voltage_v = out
-        voltage = self.safety.limit(out * self._gate if valid else 0.0, interval_s)
+        # The slew step is per command (one sample of the rig), never per stamp difference: a gap in the
+        # stamps does not let the command jump (safety.py).
+        voltage = self.safety.limit(out * self._gate if valid else 0.0, interval_s, min(interval_s, self.period_s))
         self.power.update(voltage, interval_s)
         self.samples += 1
         if abs(voltage) > self.peak_voltage_v:
@@ -266,8 +269,18 @@ class TailControllerCore:
         return voltage
 
     def watchdog_trip(self) -> None:
-        """Strain stopped arriving and the actuator was driven to 0 V."""
+        """Strain stopped arriving: counted; the way to 0 V is :meth:`watchdog_ramp`."""
         self.safety.trip()
+
+    def watchdog_ramp(self) -> float:
+        """The next command (V) of the way to 0 V while no strain arrives: one slew step of one sample period.
+
+        The law's state is kept; when strain returns, :meth:`step` limits the
+        law's command from wherever the ramp got (no step in either direction).
+        """
+        voltage = self.safety.ramp_to_zero(self.period_s)
+        self.power.update(voltage, self.period_s)
+        return voltage
 
     @property
     def transferring(self) -> bool:

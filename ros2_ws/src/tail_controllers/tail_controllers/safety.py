@@ -10,19 +10,27 @@
   non-finite law output counts as 0 V; each clipped sample is a limit hit and
   adds its sample interval to the saturation time;
 * **slew rate** -- the command changes by at most ``slew_limit_v_per_s`` x
-  (t_k - t_k-1) from the previous command (also on the way to 0 V after an
-  invalid sample: with the default limits, 200 V reaches 0 V in 2 ms); each
-  limited sample is a slew hit.
+  the rig's sample period from the previous command (also on the way to 0 V
+  after an invalid sample: with the default limits, 200 V reaches 0 V in
+  2 ms); each limited sample is a slew hit. The step is per command, never per
+  difference of the stamps the samples carry: a command acts for one sample
+  of the rig however far apart the stamps of two samples are.
 
 :class:`Watchdog` decides, from a monotonic wall clock, when strain has
-stopped arriving; the node then publishes 0 V at once (the one change not
-slew-limited: the loop is dead and no further sample will come) and
-:meth:`ActuatorSafety.trip` makes the next command ramp from 0 V.
+stopped arriving. Then :meth:`ActuatorSafety.trip` counts the trip and
+:meth:`ActuatorSafety.ramp_to_zero` gives the commands of the way down --
+one slew step per sample period, like any other change: every path to 0 V
+(watchdog, disable, an invalid sample) is slew-limited, and when strain comes
+back the law resumes from wherever the ramp got. The watchdog measures
+silence only while its own process runs (:class:`tail_common.supervision.SilenceTimer`):
+a stall of the controller's process is not taken for a silent rig.
 """
 
 from __future__ import annotations
 
 import math
+
+from tail_common.supervision import SilenceTimer
 
 from .settings import SafetySettings
 
@@ -49,8 +57,13 @@ class ActuatorSafety:
         self.invalid_samples += 1
         return False
 
-    def limit(self, target_v: float, interval_s: float) -> float:
-        """The command actually sent for a law's ``target_v``, ``interval_s`` after the previous one."""
+    def limit(self, target_v: float, interval_s: float, period_s: float | None = None) -> float:
+        """The command actually sent for a law's ``target_v``, ``interval_s`` after the previous one.
+
+        ``period_s`` is the rig's sample period, the time one command acts
+        (default ``interval_s``): the slew step is ``slew_limit_v_per_s x
+        period_s``; ``interval_s`` only adds to the saturation time.
+        """
         limit = self.settings.voltage_limit_v
         if not math.isfinite(target_v):
             self.invalid_commands += 1
@@ -59,7 +72,7 @@ class ActuatorSafety:
             target_v = limit if target_v > 0.0 else -limit
             self.amplitude_limit_hits += 1
             self.saturation_time_s += interval_s
-        step = self.settings.slew_limit_v_per_s * interval_s
+        step = self.settings.slew_limit_v_per_s * (interval_s if period_s is None else period_s)
         previous = self.voltage_v
         if target_v > previous + step:
             target_v = previous + step
@@ -71,27 +84,53 @@ class ActuatorSafety:
         return target_v
 
     def trip(self) -> None:
-        """The watchdog drove the actuator to 0 V: the next command ramps from there."""
-        self.voltage_v = 0.0
+        """The watchdog tripped: from now on the way down is :meth:`ramp_to_zero` (counted)."""
         self.watchdog_trips += 1
+
+    def ramp_to_zero(self, period_s: float) -> float:
+        """The next command of the way to 0 V: one slew step (``slew x period_s``) closer, never past 0 V."""
+        step = self.settings.slew_limit_v_per_s * period_s
+        v = self.voltage_v
+        self.voltage_v = 0.0 if abs(v) <= step else v - step if v > 0.0 else v + step
+        return self.voltage_v
 
 
 class Watchdog:
-    """Expires when no strain sample has been fed for ``timeout_s`` (monotonic wall-clock seconds)."""
+    """Expires when no strain sample has been fed for ``timeout_s`` of the process's own running time.
 
-    def __init__(self, timeout_s: float):
+    ``max_check_gap_s``: a check that comes later than this after the previous
+    one counts only this much silence (the process itself was stalled; the
+    samples may be queued behind the check) -- see :class:`SilenceTimer`.
+    """
+
+    def __init__(self, timeout_s: float, max_check_gap_s: float = 0.25):
         self.timeout_s = timeout_s
-        self._last_s: float | None = None
+        self._silence = SilenceTimer(max_check_gap_s)
+        self._fed = False
         self.tripped = False
+
+    @property
+    def stalls(self) -> int:
+        """Checks that came late (the process was stalled)."""
+        return self._silence.stalls
+
+    @property
+    def longest_stall_s(self) -> float:
+        """Longest gap between two checks, s."""
+        return self._silence.longest_stall_s
 
     def feed(self, now_s: float) -> None:
         """A strain sample arrived."""
-        self._last_s = now_s
+        self._silence.restart(now_s)
+        self._fed = True
         self.tripped = False
 
     def expired(self, now_s: float) -> bool:
-        """True once per silence: the first check at least ``timeout_s`` after the last sample."""
-        if self.tripped or self._last_s is None or now_s - self._last_s < self.timeout_s:
+        """True once per silence: the first check at which ``timeout_s`` of silence has accrued."""
+        if not self._fed:
+            return False
+        silence = self._silence.elapsed(now_s)
+        if self.tripped or silence < self.timeout_s:
             return False
         self.tripped = True
         return True

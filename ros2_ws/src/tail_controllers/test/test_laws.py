@@ -202,19 +202,50 @@ def test_safety_clips_amplitude_and_slew_and_counts_what_it_did():
     assert [safety.strain_is_valid(x) for x in (12.0, -1999.0, 2001.0, math.nan, math.inf)] == [
         True, True, False, False, False]
     assert safety.invalid_samples == 3
+    # A gap in the stamps (5 samples) does not widen the slew step: one command acts for one sample.
+    assert safety.limit(200.0, 5 * H, H) == step
+    # The watchdog's way down is slew-limited too: 100 V -> 50 -> 0, never past 0 V.
+    safety.limit(100.0, H)
     safety.trip()
-    assert safety.voltage_v == 0.0 and safety.watchdog_trips == 1
+    assert safety.watchdog_trips == 1 and safety.voltage_v == 100.0  # (no jump at the trip itself)
+    assert [safety.ramp_to_zero(H) for _ in range(3)] == [50.0, 0.0, 0.0]
+    assert safety.limit(200.0, H) == step  # the law resumes from where the ramp got
+
+
+def _checks(dog, start_s, end_s, period_s=0.05):
+    """Check the watchdog every ``period_s`` from ``start_s``; the first time it expired, or None."""
+    for i in range(int(round((end_s - start_s) / period_s)) + 1):
+        t = round(start_s + i * period_s, 9)
+        if dog.expired(t):
+            return t
+    return None
 
 
 def test_watchdog_expires_once_per_silence():
     dog = Watchdog(0.5)
     assert not dog.expired(100.0)  # nothing to protect before the first sample
     dog.feed(1.0)
-    assert not dog.expired(1.49)
-    assert dog.expired(1.5)
-    assert not dog.expired(2.0)
+    assert _checks(dog, 1.05, 3.0) == pytest.approx(1.5)
+    assert _checks(dog, 1.55, 3.0) is None  # once per silence
     dog.feed(3.0)
-    assert not dog.tripped and dog.expired(3.6)
+    assert not dog.tripped and _checks(dog, 3.05, 4.0) == pytest.approx(3.5)
+
+
+def test_a_stall_of_the_watchdogs_own_process_is_not_silence():
+    # Checked every 50 ms, then the process stalls for 3 s (no check runs): the first check after the
+    # stall counts only max_check_gap_s (0.25 s) of it, so the samples queued behind the check are taken
+    # before the watchdog could trip; a real silence still trips it, 0.25 s later than a timely one.
+    dog = Watchdog(0.5, max_check_gap_s=0.25)
+    dog.feed(0.0)
+    assert _checks(dog, 0.05, 0.2) is None
+    assert not dog.expired(3.2) and dog.stalls == 1 and dog.longest_stall_s == pytest.approx(3.0)
+    dog.feed(3.21)  # the queued samples arrive
+    assert not dog.tripped
+    assert _checks(dog, 3.26, 5.0) == pytest.approx(3.71)
+    # Stalled at every check (each 1 s late): it still trips, after timeout / max_check_gap_s checks.
+    dog = Watchdog(0.5, max_check_gap_s=0.25)
+    dog.feed(0.0)
+    assert [dog.expired(t) for t in (1.0, 2.0)] == [False, True]
 
 
 def test_power_meter_is_the_capacitor_energy_rate_and_its_window_statistics_are_exact():

@@ -9,7 +9,9 @@
     initial_strain_ue: [0.0, 0.0]   # (right, left)
     initial_velocity_ue_per_s: [0.0, 0.0]
     escape_margin: 1.25             # escape = |u| beyond 1.25 x the softening well's edge
-    max_base_accel_g: 10.0          # shaker limit, sets the step-size check
+    max_base_accel_g: 10.0          # shaker limit (the plant clips beyond it), sets the step-size check
+    max_pzt_voltage_v: 200.0        # PZT amplifier output limit, +/- (every controller limit must be within it)
+    max_pzt_slew_v_per_s: 100000.0  # PZT amplifier slew limit (the plant slew-limits each sample beyond it)
     strain_gage:                    # quarter bridge + conditioner, eq 7.40
       excitation_v: 10.0
       amplifier_gain: 1000.0

@@ -60,7 +60,14 @@ class RigConfig:
         1.25, description="a tail past this multiple of its well edge has escaped", unit="-", gt=1.0, le=10.0
     )
     max_base_accel_g: float = param(
-        10.0, description="shaker limit; sets the stiffest mode for the step-size check", unit="g", gt=0.0
+        10.0, description="shaker limit (the plant clips beyond it); sets the stiffest mode for the step-size check",
+        unit="g", gt=0.0
+    )
+    max_pzt_voltage_v: float = param(
+        200.0, description="PZT amplifier output limit, +/- (the plant clips beyond it)", unit="V", gt=0.0
+    )
+    max_pzt_slew_v_per_s: float = param(
+        1.0e5, description="PZT amplifier slew limit (the plant slew-limits per sample beyond it)", unit="V/s", gt=0.0
     )
     strain_gage: BridgeConfig = param(default_factory=BridgeConfig, description="strain-gage channels")
     acquisition_filter: LowPassConfig = param(default_factory=LowPassConfig, description="anti-aliasing filter")
@@ -100,7 +107,8 @@ def new_session_id() -> str:
     return secrets.token_hex(8)
 
 
-def describe(config: RigConfig, session_id: str, source: str = "plant_simulator") -> RigDescription:
+def describe(config: RigConfig, session_id: str, source: str = "plant_simulator",
+             started_unix_ns: int = 0) -> RigDescription:
     """The rig description (:mod:`tail_common.rig_description`) of a simulated rig run with ``config``."""
     gage = config.strain_gage
     return RigDescription(
@@ -111,6 +119,9 @@ def describe(config: RigConfig, session_id: str, source: str = "plant_simulator"
         strain_full_scale_ue=gage.full_scale_v * gage.ue_per_volt,
         clamped_tail=config.clamped_tail,
         max_base_accel_g=config.max_base_accel_g,
+        max_pzt_voltage_v=config.max_pzt_voltage_v,
+        max_pzt_slew_v_per_s=config.max_pzt_slew_v_per_s,
+        session_started_unix_ns=started_unix_ns,
     )
 
 
@@ -122,6 +133,25 @@ def load_rig_config(path: str | pathlib.Path | None = None) -> RigConfig:
         return from_mapping(RigConfig, load_document(path))
     except ConfigError as err:
         raise ConfigError(f"{path}: {err}") from None
+
+
+def _peak_g(seg: Segment) -> float:
+    """Largest base acceleration a shaker segment asks for, g."""
+    if seg.waveform == "sine":
+        return abs(seg.amplitude_g)
+    if seg.waveform == "samples":
+        return max((abs(x) for ch in seg.samples_g for x in ch), default=0.0)
+    return 0.0
+
+
+def _clipped_base(forcing, limit_g: float):
+    """``forcing`` with the base acceleration clipped to +/- ``limit_g`` (the shaker cannot give more)."""
+
+    def clipped(t):
+        ab, d1, d2 = forcing(t)
+        return (limit_g if ab > limit_g else -limit_g if ab < -limit_g else ab), d1, d2
+
+    return clipped
 
 
 @dataclasses.dataclass(frozen=True)
@@ -174,6 +204,8 @@ class RigSimulator:
         self._forcing = None
         self.fault: EscapeFault | None = None
         self.excitation_hold = False  # True while extrapolating the last segment (generator lost)
+        #: Segments whose shaker amplitude exceeded ``max_base_accel_g`` (their base acceleration is clipped).
+        self.limited_segments = 0
 
     # -- time ---------------------------------------------------------------------------
     @property
@@ -235,7 +267,12 @@ class RigSimulator:
             t_step = self.t_ns
             if seg.waveform == "samples" and not seg.covers(t_step):
                 t_step = seg.start_ns + (len(seg.samples_g[0]) - 1) * seg.sample_period_ns  # hold the last value
-            self._forcing = segment_forcing(seg, self.params.exciter_force_ue_per_s2_per_g, t_step)
+            forcing = segment_forcing(seg, self.params.exciter_force_ue_per_s2_per_g, t_step)
+            if seg.output == "shaker" and _peak_g(seg) > self.config.max_base_accel_g:
+                forcing = _clipped_base(forcing, self.config.max_base_accel_g)
+                if seg is not self._forcing_segment:
+                    self.limited_segments += 1
+            self._forcing = forcing
             self._forcing_segment = seg
         return self._forcing
 

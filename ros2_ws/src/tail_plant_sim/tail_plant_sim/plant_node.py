@@ -12,10 +12,33 @@ nothing. The plant also waits when no excitation segment covers t_k.
 Real time: a wall-clock timer advances one sample per period with whatever
 commands have arrived; a command that has not answered the previous sample
 in time is held and counted as late.
+
+Fail-safe (the plant drives the actuators, so it has the last word):
+
+* every voltage it applies passes the rig's hardware limits
+  (:class:`tail_common.actuator_limits.ActuatorLimiter`: amplitude, and slew per
+  sample of the rig's clock), whatever a command asked for; what exceeded them
+  is counted;
+* a tail whose controller stopped answering (a lockstep timeout, no command in
+  real time for ``command_timeout_s``, or no controller at start) is driven to
+  0 V -- ramped at the slew limit by the same limiter -- never held at its
+  last command;
+* in lockstep, every wall-clock fallback (starting without a controller, a
+  command or excitation timeout, a controller's watchdog ramp, two different
+  answers to one sample) makes the run **invalid**: its samples are no longer
+  the deterministic ones. The reason is logged at once, on ``/diagnostics``
+  (``lockstep_valid``, ``invalid_reason``) and in the run's last line, and
+  with ``shutdown_when_done`` the process exits with code 4. Waits are
+  measured only while the plant runs (:mod:`tail_common.supervision`): a stall
+  of its own process is counted, not taken for a silent controller;
+* commands, segments and rig descriptions of another session are dropped and
+  counted; a plant that sees a rig on its domain that started before it
+  refuses to start (one line, exit code 2).
 """
 
 from __future__ import annotations
 
+import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -27,14 +50,17 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from tail_common.acquisition import STANDARD_GRAVITY_M_S2
+from tail_common.actuator_limits import ActuatorLimiter
 from tail_common.errors import ConfigError, EscapeFault
 from tail_common.parameters import TAILS, PlantParameters, load_plant_parameters
-from tail_common.ros.description import publish_rig_description
+from tail_common.ros.description import publish_rig_description, subscribe_rig_description
 from tail_common.ros.node_main import run_node
-from tail_common.ros.parameters import config_from_node, declare_config, declare_value
+from tail_common.ros.parameters import config_from_node, declare_config, declare_value, refuse_undeclared_overrides
 from tail_common.ros.qos import LATCHED_QOS, LOCKSTEP_QOS
 from tail_common.ros.stamps import ns_from_stamp, stamp_from_ns
 from tail_common.segments import decode
+from tail_common.session import check_session_id, frame_session, tag_frame
+from tail_common.supervision import SilenceTimer
 from tail_common.topics import BASE_ACCEL_TOPIC, SEGMENTS_TOPIC, command_topic, strain_topic
 from tail_model.rig import RigConfig, RigSimulator, describe, load_rig_config, new_session_id
 
@@ -46,8 +72,9 @@ __all__ = ["PlantSimulatorNode", "main"]
 class PlantSimulatorNode(Node):
     """The rig: publishes samples, takes commands, integrates; see the module docstring."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, *, wall_clock=time.monotonic, **kwargs):
         super().__init__("plant_simulator", **kwargs)
+        self._wall = wall_clock  # monotonic seconds: every wall-clock decision of the node reads it
         model_file = declare_value(self, "model_file", "", "plant parameter file; empty = the shipped identified set",
                                    read_only=True)
         rig_file = declare_value(self, "rig_file", "", "rig file; empty = the shipped rig.yaml", read_only=True)
@@ -61,8 +88,12 @@ class PlantSimulatorNode(Node):
         self.settings: PlantNodeSettings = config_from_node(self, "", PlantNodeSettings)
         self.rig = RigSimulator(self.params, self.rig_config)
         # The rig's facts (rate, acquisition filter, full scale, clamped tail, limits), latched for every node.
-        self.description = describe(self.rig_config, session_id or new_session_id())
+        self.description = describe(self.rig_config, check_session_id(session_id) if session_id else new_session_id(),
+                                    started_unix_ns=time.time_ns())
+        self.session_id = self.description.session_id
         self._description_pub = publish_rig_description(self, self.description)
+        self.limiter = ActuatorLimiter(self.rig_config.max_pzt_voltage_v, self.rig_config.max_pzt_slew_v_per_s,
+                                       self.rig_config.sample_period_ns * 1e-9, len(TAILS))
         self._n_samples = int(round(self.settings.duration_s * self.rig_config.sample_rate_hz)) or None
 
         self._strain_pub = {t: self.create_publisher(JointState, strain_topic(t), LOCKSTEP_QOS) for t in TAILS}
@@ -75,31 +106,38 @@ class PlantSimulatorNode(Node):
             for t in TAILS
         }
         self.create_subscription(String, SEGMENTS_TOPIC, self._on_segment, LATCHED_QOS)
+        self._descriptions_sub = subscribe_rig_description(self, self._on_rig_description)
 
         self._strain_msg = {t: JointState(name=[f"{t}_tail"]) for t in TAILS}
         self._accel_msg = AccelStamped()
         self._accel_msg.header.frame_id = "shaker_head"
+        self._accel_msg.header.frame_id = tag_frame("shaker_head", self.session_id)
         for t in TAILS:
-            self._strain_msg[t].header.frame_id = f"{t}_tail_gage"
+            self._strain_msg[t].header.frame_id = tag_frame(f"{t}_tail_gage", self.session_id)
 
         # Lockstep bookkeeping.
         self._present = {t: t in self.settings.awaited_tails for t in TAILS}
         self._answer: dict[str, float] = {}
-        self._voltage = [0.0, 0.0]
+        self._target = [0.0, 0.0]  # what each tail is driven towards (the limiter gives the applied voltage)
+        self._applied_answer: dict[str, tuple[int, float]] = {}  # tail -> (stamp, voltage) of the last answer used
         self._last_answered_ns = {t: -1 for t in TAILS}
         self._published_k = -1
-        self._waiting_since = 0.0
+        self._wait = SilenceTimer(clock=self._wall)  # waiting for answers or a segment (stalls do not count)
+        self._command_silence = {t: SilenceTimer(clock=self._wall) for t in TAILS}  # real time: per tail
         self._last_send = 0.0
         self.counters = {
             "command_timeouts_right": 0, "command_timeouts_left": 0, "stale_commands": 0,
             "late_commands": 0, "resends": 0, "excitation_timeouts": 0, "bad_segments": 0,
+            "bad_commands": 0, "foreign_commands": 0, "foreign_segments": 0, "foreign_rigs": 0,
+            "conflicting_commands": 0, "watchdog_commands_right": 0, "watchdog_commands_left": 0,
         }
+        self.invalid_reason: str | None = None  # lockstep: why the samples are no longer the deterministic ones
         self.state = "starting"
         self.fault: EscapeFault | None = None
         self.done = False
         self._started_wall = 0.0
         self._finished_wall = 0.0
-        self._rate_mark = (time.monotonic(), 0)
+        self._rate_mark = (self._wall(), 0)
         self._steps_per_s = 0.0
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -111,7 +149,8 @@ class PlantSimulatorNode(Node):
         if self.settings.mode == "realtime":
             self._rt_timer = self.create_timer(self.rig_config.sample_rate_hz ** -1, self._realtime_tick,
                                                clock=steady, autostart=False)
-        self._startup_deadline = time.monotonic() + self.settings.startup_timeout_s
+        self._startup_deadline = self._wall() + self.settings.startup_timeout_s
+        refuse_undeclared_overrides(self)
         self.get_logger().info(
             f"{self.settings.mode} at {self.rig_config.sample_rate_hz:g} Hz; waiting for controllers "
             f"{', '.join(self.settings.awaited_tails) or 'none'}"
@@ -137,12 +176,16 @@ class PlantSimulatorNode(Node):
             self.get_logger().warn(
                 f"no {' or '.join(missing)} controller after {self.settings.startup_timeout_s:g} s: "
                 "starting without it, holding 0 V")
+            self._invalidate(f"started without the {' and '.join(missing)} controller")
         if self.rig.current_segment() is None:
             if self.settings.wait_for_excitation:
                 self.get_logger().warn("no excitation program received: starting with zero excitation")
             self.rig.hold_excitation()
         self.state = "running"
-        self._started_wall = self._waiting_since = time.monotonic()
+        self._started_wall = self._wall()
+        self._wait.restart(self._started_wall)
+        for timer in self._command_silence.values():
+            timer.restart(self._started_wall)
         self._rate_mark = (self._started_wall, self.rig.k)
         if self.settings.mode == "realtime":
             self._publish_sample()
@@ -151,26 +194,69 @@ class PlantSimulatorNode(Node):
             self._advance_ready()
 
     # -- inputs -------------------------------------------------------------------------
+    def _on_rig_description(self, description, error: str | None) -> None:
+        """Another rig on the domain: refuse to start if it started first, else count it (module docstring)."""
+        if description is None:
+            return
+        if description.session_id == self.session_id:
+            return
+        self.counters["foreign_rigs"] += 1
+        mine = (self.description.session_started_unix_ns, self.session_id)
+        theirs = (description.session_started_unix_ns, description.session_id)
+        if self.state == "starting" and theirs < mine:
+            self.fatal_error = ConfigError(
+                f"another rig is on this ROS domain ({description.source}, session {description.session_id}); "
+                "its traffic would mix with this one's: run this graph on another ROS_DOMAIN_ID")
+            self.state = "refused"
+            return
+        self.get_logger().error(f"another rig is on this ROS domain ({description.source}, session "
+                                f"{description.session_id}): ignoring its traffic (counted)")
+
     def _on_segment(self, msg: String) -> None:
         try:
-            self.rig.push_segment(decode(msg.data))
+            segment = decode(msg.data)
         except ConfigError as err:
             self.counters["bad_segments"] += 1
-            self.get_logger().error(f"rejected excitation segment: {err}")
+            self.get_logger().error(f"rejected excitation segment: {err}", throttle_duration_sec=5.0)
+            return
+        if segment.session_id != self.session_id:
+            self.counters["foreign_segments"] += 1
+            self.get_logger().warn(f"ignored excitation segment {segment.index} of session {segment.session_id!r}",
+                                   throttle_duration_sec=5.0)
+            return
+        try:
+            self.rig.push_segment(segment)
+        except ConfigError as err:
+            self.counters["bad_segments"] += 1
+            self.get_logger().error(f"rejected excitation segment: {err}", throttle_duration_sec=5.0)
             return
         if self.state == "running" and self.settings.mode == "lockstep":
             self._advance_ready()
 
     def _on_command(self, tail: str, msg: JointState) -> None:
-        if not msg.effort:
-            self.counters["stale_commands"] += 1
+        if frame_session(msg.header.frame_id) != self.session_id:
+            self.counters["foreign_commands"] += 1
+            return
+        if not msg.effort or not math.isfinite(msg.effort[0]):
+            self.counters["bad_commands"] += 1
             return
         stamp = ns_from_stamp(msg.header.stamp)
-        self._last_answered_ns[tail] = max(self._last_answered_ns[tail], stamp)
         voltage = float(msg.effort[0])
+        if stamp % self.rig.period_ns:
+            self._on_watchdog_command(tail, voltage)
+            return
+        self._last_answered_ns[tail] = max(self._last_answered_ns[tail], stamp)
+        applied = self._applied_answer.get(tail)
+        if applied is not None and applied[0] == stamp and applied[1] != voltage:
+            self.counters["conflicting_commands"] += 1
+            self._invalidate(f"two different commands answered the {tail} tail's sample at {stamp * 1e-9:.4f} s "
+                             f"(another publisher on {command_topic(tail)}?)")
+            return
         if self.settings.mode == "realtime":
+            self._command_silence[tail].restart()
             if stamp == self.rig.t_ns:
                 self._answer[tail] = voltage
+                self._present[tail] = True
             else:
                 self.counters["stale_commands"] += 1
             return
@@ -178,10 +264,33 @@ class PlantSimulatorNode(Node):
             self._present[tail] = True
             self.get_logger().info(f"{tail} controller answers again; waiting for it from now on")
         if self._published_k == self.rig.k and stamp == self.rig.t_ns:
+            if tail in self._answer:
+                if self._answer[tail] != voltage:
+                    self.counters["conflicting_commands"] += 1
+                    self._invalidate(f"two different commands answered the {tail} tail's sample at "
+                                     f"{stamp * 1e-9:.4f} s (another publisher on {command_topic(tail)}?)")
+                return
             self._answer[tail] = voltage
             self._advance_ready()
         else:
             self.counters["stale_commands"] += 1
+
+    def _on_watchdog_command(self, tail: str, voltage: float) -> None:
+        """A command between samples: the tail's controller lost its strain and ramps to 0 V on its own."""
+        self.counters[f"watchdog_commands_{tail}"] += 1
+        if self.settings.mode == "realtime":
+            self._target[TAILS.index(tail)] = voltage  # (as a rig bridge does: it drives the ramp)
+            return
+        self._invalidate(f"the {tail} controller's watchdog fired (its strain stalled beyond its watchdog time)")
+
+    def _invalidate(self, reason: str) -> None:
+        """Lockstep only: a wall-clock fallback fired, the samples from here on are not the deterministic ones."""
+        if (self.settings.mode != "lockstep" or self.invalid_reason is not None
+                or self.state not in ("starting", "running")):
+            return
+        self.invalid_reason = f"{reason} at rig time {self.rig.t_s:.4f} s"
+        self.get_logger().error(f"this lockstep run is INVALID from here on: {self.invalid_reason}")
+        self._publish_diagnostics()
 
     # -- lockstep -----------------------------------------------------------------------
     def _publish_sample(self) -> None:
@@ -198,15 +307,21 @@ class PlantSimulatorNode(Node):
         self._send_sample(stamp, clock=sample.k % self.settings.clock_period_samples == 0)
         self._published_k = sample.k
         self._answer = {}
-        self._waiting_since = time.monotonic()
+        self._wait.restart()
 
     def _send_sample(self, stamp, clock: bool) -> None:
-        if clock:
-            self._clock_pub.publish(ClockMsg(clock=stamp))
-        for t in TAILS:
-            self._strain_pub[t].publish(self._strain_msg[t])
-        self._accel_pub.publish(self._accel_msg)
-        self._last_send = time.monotonic()
+        try:
+            if clock:
+                self._clock_pub.publish(ClockMsg(clock=stamp))
+            for t in TAILS:
+                self._strain_pub[t].publish(self._strain_msg[t])
+            self._accel_pub.publish(self._accel_msg)
+        except Exception:
+            if self.context.ok():
+                raise
+            self.state = "stopped"  # a signal shut the context down between two publishes: the requested stop
+            return
+        self._last_send = self._wall()
 
     def _awaited_now(self) -> list[str]:
         return [t for t in self.settings.awaited_tails if self._present[t] and t not in self._answer]
@@ -233,12 +348,12 @@ class PlantSimulatorNode(Node):
             if self.rig.needs_segment():
                 # Tell the generator where we are, then wait for its segment.
                 self._clock_pub.publish(ClockMsg(clock=stamp_from_ns(self.rig.t_ns)))
-                self._waiting_since = time.monotonic()
+                self._wait.restart()
                 return
             self._publish_sample()
             if self._awaited_now():
                 return
-            now = time.monotonic()
+            now = self._wall()
             burst_end = burst_end or now + 0.005
             if now > burst_end:
                 self._yield_timer.reset()
@@ -251,9 +366,13 @@ class PlantSimulatorNode(Node):
     def _step(self) -> None:
         for i, t in enumerate(TAILS):
             if t in self._answer:
-                self._voltage[i] = self._answer[t]
+                self._target[i] = self._answer[t]
+                self._applied_answer[t] = (self.rig.t_ns, self._answer[t])
+            elif t in self.settings.awaited_tails and not self._present[t]:
+                self._target[i] = 0.0  # a silent controller's tail ramps to 0 V (never holds its last command)
+        applied = (self.limiter.apply(0, self._target[0]), self.limiter.apply(1, self._target[1]))
         try:
-            self.rig.advance((self._voltage[0], self._voltage[1]))
+            self.rig.advance(applied)
         except EscapeFault as fault:
             self._finish(fault)
             return
@@ -264,7 +383,7 @@ class PlantSimulatorNode(Node):
         self.fault = fault
         self.state = "faulted" if fault else "done"
         self.done = True
-        self._finished_wall = time.monotonic()
+        self._finished_wall = self._wall()
         wall = self._finished_wall - self._started_wall
         if fault:
             self.get_logger().error(str(fault))
@@ -272,22 +391,28 @@ class PlantSimulatorNode(Node):
             self.get_logger().info(
                 f"run complete: {self.rig.k} samples, {self.rig.t_s:.3f} s of rig time in {wall:.3f} s wall "
                 f"({self.rig.k / wall:.0f} steps/s, real-time factor {self.rig.t_s / wall:.2f})")
+        if self.invalid_reason is not None:
+            self.get_logger().error(f"the lockstep run is INVALID: {self.invalid_reason}")
         self._publish_diagnostics()
 
     def _watchdog(self) -> None:
-        now = time.monotonic()
+        now = self._wall()
         if self.state == "starting":
             if self._ready() or now >= self._startup_deadline:
                 self._start()
             return
-        if self.state != "running" or self.settings.mode != "lockstep":
+        if self.state != "running":
             return
-        waited = now - self._waiting_since
+        if self.settings.mode == "realtime":
+            self._realtime_supervision(now)
+            return
+        waited = self._wait.elapsed(now)
         if self._published_k < self.rig.k:  # waiting for a segment
             if waited >= self.settings.command_timeout_s:
                 self.counters["excitation_timeouts"] += 1
                 self.get_logger().warn(
                     f"no excitation segment for t = {self.rig.t_s:.4f} s after {waited:.2f} s: holding the last one")
+                self._invalidate("the excitation segment did not arrive in time (the last one was held)")
                 self.rig.hold_excitation()
                 self._advance_ready()
             return
@@ -300,13 +425,23 @@ class PlantSimulatorNode(Node):
                 self._present[t] = False
                 self.get_logger().warn(
                     f"{t} controller did not answer sample {self._published_k} within "
-                    f"{self.settings.command_timeout_s:g} s: holding its last command, not waiting for it")
+                    f"{self.settings.command_timeout_s:g} s: ramping its tail to 0 V, not waiting for it")
+                self._invalidate(f"the {t} controller did not answer within {self.settings.command_timeout_s:g} s")
             self._advance_ready()
         elif now - self._last_send >= self.settings.resend_period_s:
             self.counters["resends"] += 1
             self._send_sample(self._strain_msg[TAILS[0]].header.stamp, clock=False)
 
     # -- real time ----------------------------------------------------------------------
+    def _realtime_supervision(self, now: float) -> None:
+        """A tail whose controller sent nothing for ``command_timeout_s`` is driven to 0 V (ramped)."""
+        for t in self.settings.awaited_tails:
+            if self._present[t] and self._command_silence[t].elapsed(now) >= self.settings.command_timeout_s:
+                self._present[t] = False
+                self.counters[f"command_timeouts_{t}"] += 1
+                self.get_logger().warn(f"no command from the {t} controller for {self.settings.command_timeout_s:g} s: "
+                                       "ramping its tail to 0 V")
+
     def _realtime_tick(self) -> None:
         if self.state != "running":
             self._rt_timer.cancel()
@@ -324,20 +459,26 @@ class PlantSimulatorNode(Node):
 
     # -- reporting ----------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
-        now = time.monotonic()
+        now = self._wall()
         mark_t, mark_k = self._rate_mark
         if now > mark_t:
             self._steps_per_s = (self.rig.k - mark_k) / (now - mark_t)
         self._rate_mark = (now, self.rig.k)
         rtf = self._steps_per_s / self.rig_config.sample_rate_hz
         timeouts = self.counters["command_timeouts_right"] + self.counters["command_timeouts_left"]
+        rejected = ("bad_segments", "bad_commands", "foreign_commands", "foreign_segments", "foreign_rigs",
+                    "conflicting_commands")
+        limited = self.limiter.counts(TAILS)
         if self.fault is not None:
             level, message = DiagnosticStatus.ERROR, str(self.fault)
-        elif timeouts or self.counters["excitation_timeouts"] or self.counters["bad_segments"]:
-            level, message = DiagnosticStatus.WARN, "inputs timed out or were rejected; see counters"
+        elif self.invalid_reason is not None:
+            level, message = DiagnosticStatus.ERROR, f"lockstep run invalid: {self.invalid_reason}"
+        elif (timeouts or self.counters["excitation_timeouts"] or any(self.counters[k] for k in rejected)
+              or any(limited.values())):
+            level, message = DiagnosticStatus.WARN, "inputs timed out, were rejected or limited; see counters"
         else:
             level, message = DiagnosticStatus.OK, self.state
-        run_wall = (time.monotonic() if not self.done else self._finished_wall) - self._started_wall
+        run_wall = (now if not self.done else self._finished_wall) - self._started_wall
         values = {
             "state": self.state,
             "mode": self.settings.mode,
@@ -348,6 +489,15 @@ class PlantSimulatorNode(Node):
             "real_time_factor": f"{rtf:.3f}",
             "clipped_samples": self.rig.clipped_samples,
             "controllers_present": ",".join(t for t in TAILS if self._present[t]) or "none",
+            "session_id": self.session_id,
+            "lockstep_valid": "-" if self.settings.mode != "lockstep" else str(self.invalid_reason is None).lower(),
+            "invalid_reason": self.invalid_reason or "",
+            "applied_voltage_right_v": self.limiter.voltage_v[0],
+            "applied_voltage_left_v": self.limiter.voltage_v[1],
+            "limited_base_accel_segments": self.rig.limited_segments,
+            "stalls": self._wait.stalls,
+            "longest_stall_s": f"{self._wait.longest_stall_s:.3f}",
+            **limited,
             **self.counters,
         }
         status = DiagnosticStatus(
@@ -356,13 +506,17 @@ class PlantSimulatorNode(Node):
         )
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = stamp_from_ns(self.rig.t_ns)
-        self._diag_pub.publish(msg)
+        try:
+            self._diag_pub.publish(msg)
+        except Exception:
+            if self.context.ok():
+                raise
 
 
 def _exit_code(node: PlantSimulatorNode) -> int | None:
-    """With shutdown_when_done: 0 when the run completes, 3 when the plant faulted; None = keep running."""
+    """With shutdown_when_done: 0 when the run completes, 3 when it faulted, 4 when the lockstep run is invalid."""
     if node.done and node.settings.shutdown_when_done:
-        return 3 if node.fault else 0
+        return 3 if node.fault else 4 if node.invalid_reason is not None else 0
     return None
 
 

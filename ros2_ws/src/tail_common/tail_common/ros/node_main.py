@@ -6,7 +6,8 @@ import sys
 import time
 from typing import Callable
 
-__all__ = ["run_node", "make_executor", "spin_until_shutdown", "wait_for_delivery", "DELIVERY_WAIT_S"]
+__all__ = ["run_node", "make_executor", "spin_until_shutdown", "wait_for_delivery", "check_parameter_files",
+           "DELIVERY_WAIT_S"]
 
 
 def make_executor(context=None):
@@ -88,6 +89,59 @@ def spin_until_shutdown(executor, context=None, until: Callable[[], bool] | None
         executor.spin_once(timeout_sec=0.1)
 
 
+def check_parameter_files(argv) -> None:
+    """Check every ``--params-file`` of ``--ros-args`` as rcl will read it; one-line ConfigError otherwise.
+
+    rcl's own refusal of a missing, non-UTF-8 or malformed file is an
+    ``RCLError`` with a multi-line message (and its own log lines); this names
+    the file and the problem first. A file must hold a mapping of node names
+    to ``ros__parameters`` mappings whose values are scalars or lists of one
+    scalar type.
+    """
+    from collections.abc import Mapping
+
+    from ..errors import ConfigError
+    from ..files import load_yaml_file
+
+    argv = list(argv or [])
+    in_ros = False
+    for i, arg in enumerate(argv):
+        if arg == "--ros-args":
+            in_ros = True
+        elif arg == "--":
+            in_ros = False
+        elif in_ros and arg == "--params-file":
+            if i + 1 >= len(argv):
+                raise ConfigError("--params-file needs a file name")
+            path = argv[i + 1]
+            doc = load_yaml_file(path, "parameter file")
+            if not isinstance(doc, Mapping) or not doc:
+                raise ConfigError(f"parameter file {path} must map node names to ros__parameters")
+            for node_name, body in doc.items():
+                if not isinstance(body, Mapping) or not isinstance(body.get("ros__parameters"), Mapping):
+                    raise ConfigError(f"parameter file {path}: {node_name!r} must hold a ros__parameters mapping")
+                _check_parameter_values(body["ros__parameters"], path, "")
+
+
+def _check_parameter_values(mapping, path: str, prefix: str) -> None:
+    from collections.abc import Mapping
+
+    from ..errors import ConfigError
+
+    for key, value in mapping.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            _check_parameter_values(value, path, f"{name}.")
+        elif isinstance(value, list):
+            kinds = {type(v) for v in value}
+            if not value or len(kinds) != 1 or not kinds <= {bool, int, float, str}:
+                raise ConfigError(f"parameter file {path}: {name} = {value!r:.80} must be a non-empty list of one type "
+                                  "(numbers, strings or booleans)")
+        elif value is None or not isinstance(value, (bool, int, float, str)):
+            raise ConfigError(f"parameter file {path}: {name} = {value!r:.80} must be a number, string, boolean or "
+                              "list")
+
+
 def run_node(name: str, factory: Callable, args=None, exit_code: Callable | None = None) -> int:
     """Standard ``main()`` of every executable (after ros2/demo_nodes_py).
 
@@ -104,7 +158,15 @@ def run_node(name: str, factory: Callable, args=None, exit_code: Callable | None
 
     from ..errors import ConfigError
 
-    rclpy.init(args=args)
+    try:
+        check_parameter_files(sys.argv if args is None else args)
+        rclpy.init(args=args)
+    except ConfigError as err:
+        print(f"[{name}] error: {err}", file=sys.stderr)
+        return 2
+    except Exception as err:  # rclpy's RCLError for command-line arguments rcl refuses
+        print(f"[{name}] error: the ROS arguments were refused: {str(err).splitlines()[0][:300]}", file=sys.stderr)
+        return 2
     node = None
     executor = None
     code = [0]

@@ -19,7 +19,10 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from ..config import describe_range, flatten, from_mapping, to_mapping, unflatten
 from ..errors import ConfigError
 
-__all__ = ["declare_config", "config_from_node", "declare_value"]
+__all__ = ["declare_config", "config_from_node", "declare_value", "refuse_undeclared_overrides"]
+
+#: Parameters ROS itself reads from overrides without a declaration by the node (QoS overrides).
+_ROS_OWN_PREFIXES = ("qos_overrides.",)
 
 
 def _leaf_fields(cls: type, prefix: str = "") -> dict[str, tuple[Any, dict]]:
@@ -114,3 +117,26 @@ def config_from_node(node, prefix: str, cls: type) -> Any:
     except ConfigError as err:
         raise ConfigError(f"parameter {prefix}.{err}" if prefix and not str(err).startswith("unknown")
                           else str(err)) from None
+
+
+def refuse_undeclared_overrides(node) -> None:
+    """Refuse a parameter given on the command line or in a parameter file that the node never declared.
+
+    rclpy's default (``allow_undeclared_parameters=False``) silently ignores
+    such an override, so a misspelt name (``amplitud_g:=3``) would run with
+    the default. Call this at the end of a node's constructor, once it has
+    declared everything: the first unknown name is one :class:`ConfigError`
+    naming the closest declared name.
+    """
+    import difflib
+
+    declared = set(node._parameters)
+    overrides = getattr(node, "_parameter_overrides", {}) or {}
+    unknown = sorted(name for name in overrides
+                     if name not in declared and not name.startswith(_ROS_OWN_PREFIXES))
+    if unknown:
+        name = unknown[0]
+        match = difflib.get_close_matches(name, sorted(declared), n=1, cutoff=0.6)
+        hint = f"; did you mean {match[0]}?" if match else f"; {node.get_name()} declares: " + ", ".join(
+            sorted(n for n in declared if n != "use_sim_time"))[:300]
+        raise ConfigError(f"unknown parameter {name} for {node.get_name()}{hint}")
