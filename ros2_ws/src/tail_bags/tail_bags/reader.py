@@ -27,6 +27,15 @@ After a crash the reader sees the closed segments listed in metadata.yaml:
 ``BagInfo.complete`` is False (the recording never reached its clean stop)
 and ``BagInfo.partial_files`` names the unclosed segment left under
 ``.open/``, which is not read.
+
+Integrity: the writer records a CRC-32 of every closed segment (rosbags
+writes no MCAP chunk CRCs, and a damaged chunk reads as a silently shorter
+file); :func:`bag_info` checks each segment against it and lists the ones
+that differ or are missing (``BagInfo.corrupt_files``: the bag is then not
+``complete``). :func:`read_bag` also checks the sample index: every sample
+instant of the rig's sample period between the first and the last must be
+there, and each missing run is a gap (``BagData.gaps``, rig-time ranges in
+ns; a bag with gaps is not ``BagData.complete``).
 """
 
 from __future__ import annotations
@@ -52,7 +61,7 @@ from tail_common.segments import decode
 from tail_common.topics import BASE_ACCEL_TOPIC, SEGMENTS_TOPIC, command_topic, strain_topic
 
 from .metadata import EXPERIMENT_KEY, decode_metadata
-from .writer import OPEN_DIR, RECORDING_KEY, typestore
+from .writer import OPEN_DIR, RECORDING_KEY, file_crc32, typestore
 
 
 def _memoize_mcap_qos() -> None:
@@ -80,7 +89,7 @@ def _memoize_mcap_qos() -> None:
 _memoize_mcap_qos()
 
 __all__ = ["TopicInfo", "BagInfo", "BagData", "ParameterChange", "bag_info", "iter_messages", "read_bag",
-           "parameter_changes", "decode_joint_states", "decode_accel_z", "describe"]
+           "parameter_changes", "decode_joint_states", "decode_accel_z", "describe", "sample_gaps"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,11 +117,13 @@ class BagInfo:
     recording: dict | None
     metadata: dict | None
     partial_files: tuple
+    #: Closed segments whose bytes differ from the CRC the writer recorded, or that are missing, with why.
+    corrupt_files: tuple = ()
 
     @property
     def complete(self) -> bool:
-        """True if the recording was stopped cleanly (False after a crash, or for a foreign bag)."""
-        return bool(self.recording) and self.recording.get("state") == "closed"
+        """True if the recording stopped cleanly and every segment is intact (not after a crash or damage)."""
+        return bool(self.recording) and self.recording.get("state") == "closed" and not self.corrupt_files
 
 
 def _first_line(err: BaseException) -> str:
@@ -128,12 +139,12 @@ def bag_info(path: str | pathlib.Path) -> BagInfo:
     if not path.is_dir() or not (path / "metadata.yaml").is_file():
         raise BagError(f"bag {path} is not a rosbag2 bag (no metadata.yaml)")
     try:
-        doc = yaml.safe_load((path / "metadata.yaml").read_text())
+        doc = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))
         info = doc["rosbag2_bagfile_information"]
         custom = info.get("custom_data") or {}
         recording = json.loads(custom[RECORDING_KEY]) if RECORDING_KEY in custom else None
         metadata = decode_metadata(custom.get(EXPERIMENT_KEY))
-    except (yaml.YAMLError, KeyError, TypeError, ValueError) as err:
+    except (yaml.YAMLError, KeyError, TypeError, ValueError, RecursionError) as err:  # (UnicodeDecodeError too)
         raise BagError(f"bag {path}: metadata.yaml is corrupt ({_first_line(err)})") from None
     try:
         with Reader(path) as reader:
@@ -147,7 +158,20 @@ def bag_info(path: str | pathlib.Path) -> BagInfo:
     files = tuple(path / pathlib.PurePath(p).name for p in info.get("relative_file_paths", []))
     partial = tuple(sorted((path / OPEN_DIR).glob("*/*.mcap"))) if (path / OPEN_DIR).is_dir() else ()
     return BagInfo(path, topics, files, start if count else 0, max(duration - 1, 0) if count else 0, count,
-                   str(info.get("ros_distro", "")), recording, metadata, partial)
+                   str(info.get("ros_distro", "")), recording, metadata, partial, _corrupt_files(files, recording))
+
+
+def _corrupt_files(files: tuple, recording: dict | None) -> tuple:
+    """``(file, reason)`` of every listed segment that is missing or differs from its recorded CRC-32."""
+    crcs = (recording or {}).get("segment_crc32") or {}
+    out = []
+    for file in files:
+        expected = crcs.get(file.name)
+        if not file.is_file():
+            out.append((file, "missing"))
+        elif expected is not None and file_crc32(file) != expected:
+            out.append((file, f"CRC-32 mismatch (recorded {expected})"))
+    return tuple(out)
 
 
 def iter_messages(bag: str | pathlib.Path | BagInfo, topics: Iterable[str] | None = None,
@@ -285,6 +309,13 @@ class BagData(RunRecord):
 
     info: BagInfo
     segments: tuple
+    #: Missing sample instants, as (first missing, last missing) rig-time ranges in ns (inclusive).
+    gaps: tuple = ()
+
+    @property
+    def complete(self) -> bool:
+        """True if the recording stopped cleanly, every segment is intact and no sample is missing."""
+        return self.info.complete and not self.gaps
 
     @property
     def metadata(self) -> dict | None:
@@ -349,15 +380,32 @@ def read_bag(path: str | pathlib.Path) -> BagData:
             voltage[hit, i] = effort[first[pos[hit]]]
     segments = {}
     store = typestore()
+    session = ((info.metadata or {}).get("rig_description") or {}).get("session_id")
     for data in raw[SEGMENTS_TOPIC]:
         try:
             seg = decode(store.deserialize_cdr(data, "std_msgs/msg/String").data)
         except ConfigError as err:
             raise BagError(f"bag {info.path}: a recorded excitation segment is invalid ({err})") from None
-        segments.setdefault(seg.index, seg)
+        if session is None or seg.session_id == session:  # (another graph's segments on the domain: not this run's)
+            segments.setdefault(seg.index, seg)
     return BagData(t_ns=t_ns, strain_ue=strain_ue, excitation_force_ue_per_s2=force,
                    base_accel_m_s2=at(accel_unique, accel_first, accel), voltage_v=voltage, info=info,
-                   segments=tuple(segments[i] for i in sorted(segments)))
+                   segments=tuple(segments[i] for i in sorted(segments)), gaps=sample_gaps(t_ns, _period_ns(info)))
+
+
+def _period_ns(info: BagInfo) -> int | None:
+    """The rig's sample period from the recorded rig description (None for a bag without one)."""
+    rate = ((info.metadata or {}).get("rig_description") or {}).get("sample_rate_hz")
+    return int(round(1e9 / rate)) if isinstance(rate, (int, float)) and rate > 0 else None
+
+
+def sample_gaps(t_ns: np.ndarray, period_ns: int | None) -> tuple:
+    """Runs of missing sample instants between the first and the last: ((first, last) ns, ...) inclusive."""
+    if period_ns is None or len(t_ns) < 2:
+        return ()
+    steps = np.diff(t_ns)
+    where = np.flatnonzero(steps != period_ns)
+    return tuple((int(t_ns[i] + period_ns), int(t_ns[i + 1] - period_ns)) for i in where if steps[i] > period_ns)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -400,8 +448,9 @@ def describe(info: BagInfo) -> str:
         + (f", {len(info.partial_files)} unclosed (not read): {', '.join(str(p) for p in info.partial_files)}"
            if info.partial_files else ""),
         f"state:      {rec.get('state', 'unknown (not written by bag_recorder)')}"
-        + ("" if info.complete or not rec
+        + ("" if info.complete or not rec or info.corrupt_files
            else " -- the recording did not stop cleanly; the closed segments are complete"),
+        *(f"CORRUPT:    {file.name}: {why} -- the bag is not complete" for file, why in info.corrupt_files),
         f"duration:   {info.duration_ns * 1e-9:.6f} s from {info.start_ns * 1e-9:.6f} s",
         f"messages:   {info.message_count}"
         + (f" ({rec['dropped']} dropped by the recorder)" if rec.get("dropped") else ""),

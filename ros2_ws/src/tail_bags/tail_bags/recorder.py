@@ -44,7 +44,6 @@ import datetime
 import functools
 import importlib
 import json
-import pathlib
 import signal
 import sys
 import threading
@@ -52,23 +51,24 @@ import time
 from typing import Any, Mapping
 
 import rclpy
-import yaml
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import QoSProfile, qos_profile_parameter_events
 from rclpy.signals import SignalHandlerOptions
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from tail_common.config import param, to_mapping, validate
 from tail_common.errors import BagError, ConfigError
+from tail_common.files import load_yaml_file
 from tail_common.json_documents import decode_document
 from tail_common.parameters import TAILS
 from tail_common.ros.description import subscribe_rig_description
 from tail_common.ros.node_main import make_executor
-from tail_common.ros.parameters import config_from_node, declare_config
+from tail_common.ros.parameters import config_from_node, declare_config, refuse_undeclared_overrides
 from tail_common.ros.qos import LATCHED_QOS, LOCKSTEP_QOS
 from tail_common.topics import (
     BASE_ACCEL_TOPIC,
@@ -233,6 +233,12 @@ class BagRecorderNode(Node):
         self.create_service(Trigger, "~/status", self._on_status)
         self._discover_topics()
         self.create_timer(s.discovery_period_s, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # A write failure (a full disk) is reported at once, not at the stop: ERROR on /diagnostics and in the
+        # log, and the recorder stops (its main exits with the error, code 1; record_run stops the run).
+        self.write_error: str | None = None
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(0.1, self._check_writer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        refuse_undeclared_overrides(self)
         self.get_logger().info(f"recording into {self.path} "
                                f"({'all topics' if s.all_topics else f'{len(s.topics)} topics'}, "
                                f"{s.segment_duration_s:g} s segments, {s.timestamps} timestamps)")
@@ -389,6 +395,17 @@ class BagRecorderNode(Node):
             + (f"; gave up waiting for {', '.join(missing)}" if missing else ""))
 
     # -- stopping -------------------------------------------------------------------------------
+    def _check_writer(self) -> None:
+        if self.write_error is not None or self.writer.error is None:
+            return
+        self.write_error = f"cannot write bag {self.path}: {self.writer.error}"
+        self.get_logger().error(f"{self.write_error}; recording stopped (every message from now on is lost)")
+        status = DiagnosticStatus(level=DiagnosticStatus.ERROR, name="bag_recorder: writer",
+                                  message=self.write_error[:200], hardware_id="bag_recorder",
+                                  values=[KeyValue(key=k, value=str(v))
+                                          for k, v in dataclasses.asdict(self.writer.stats()).items()])
+        self._diag_pub.publish(DiagnosticArray(status=[status]))
+
     def _on_stop(self, request, response):
         self.stop_requested = True
         self.stop_wall_ns = time.time_ns()
@@ -432,19 +449,17 @@ class BagRecorderNode(Node):
     def destroy_node(self) -> None:
         try:
             if not self._closing:
-                self.close()
+                try:
+                    self.close()
+                except BagError:
+                    if self.write_error is None:  # (a write failure was reported already)
+                        raise
         finally:
             super().destroy_node()
 
 
 def _load_experiment_file(path: str) -> dict:
-    file = pathlib.Path(path)
-    if not file.is_file():
-        raise ConfigError(f"experiment_file {path} does not exist")
-    try:
-        return yaml.safe_load(file.read_text())
-    except yaml.YAMLError as err:
-        raise ConfigError(f"experiment_file {path} is not valid YAML ({str(err).splitlines()[0]})") from None
+    return load_yaml_file(path, "experiment_file")
 
 
 def spin_until_quiet(executor, node: BagRecorderNode, quiet_s: float, timeout_s: float) -> None:
@@ -485,8 +500,10 @@ def main(args=None) -> None:
         node = BagRecorderNode()
         executor = make_executor()
         executor.add_node(node)
-        while not signals.is_set() and not node.stop_requested and rclpy.ok():
+        while not signals.is_set() and not node.stop_requested and rclpy.ok() and node.write_error is None:
             executor.spin_once(timeout_sec=0.1)
+        if node.write_error is not None:
+            raise BagError(node.write_error)
         first = count[0]  # a further signal skips the wait
         s = node.settings
         node.drain(node.stop_wall_ns or (stop_wall_ns[0] if stop_wall_ns else time.time_ns()), s.drain_quiet_s,

@@ -60,6 +60,7 @@ import shutil
 import struct
 import threading
 import time
+import zlib
 from typing import Mapping, Sequence
 
 import yaml
@@ -82,6 +83,7 @@ __all__ = [
     "is_stamped_type",
     "header_stamp_ns",
     "segment_file_name",
+    "file_crc32",
 ]
 
 ROSBAG2_VERSION = 9
@@ -279,7 +281,7 @@ class BagWriter:
         """
         queue = self._queue
         depth = len(queue)
-        if depth >= self.queue_capacity or not self._accepting:
+        if depth >= self.queue_capacity or not self._accepting or self.error is not None:
             self.dropped += 1
             return False
         queue.append((topic_id, t_ns, data))
@@ -358,8 +360,9 @@ class BagWriter:
                 self._write(*queue.popleft())
             self._flush_pending(0)
             self._close_segment()
-        except BaseException as err:  # reported by close() and the node's counters
+        except BaseException as err:  # reported at once by the node (``error``), and by close()
             self.error = err
+            self._queue.clear()
 
     def _write(self, topic_id: int, t_ns: int | None, data: bytes) -> None:
         topic = self._topics[topic_id]
@@ -439,7 +442,7 @@ class BagWriter:
         shutil.rmtree(seg.staging)
         count = sum(seg.counts.values())
         self._files.append({"path": name, "start_ns": seg.min_ns, "duration_ns": seg.max_ns - seg.min_ns,
-                            "message_count": count})
+                            "message_count": count, "crc32": file_crc32(self.path / name)})
         for topic_id, n in seg.counts.items():
             self._topics[topic_id].count += n
         self.written += count
@@ -459,6 +462,8 @@ class BagWriter:
             "written": self.written,
             "max_queue_depth": self.max_queue_depth,
             "closed_segments": len(self._files),
+            # rosbags writes no MCAP chunk CRCs; the reader checks every closed segment against these.
+            "segment_crc32": {f["path"]: f["crc32"] for f in self._files},
             "wall_clock_start_ns": self.wall_clock_start_ns,
             "wall_clock_stop_ns": self.wall_clock_stop_ns,
         }, sort_keys=True)
@@ -521,6 +526,15 @@ class BagWriter:
         os.replace(tmp, target)
         if self._fsync:
             _fsync_dir(self.path)
+
+
+def file_crc32(path: str | os.PathLike) -> str:
+    """CRC-32 (zlib) of a whole file, as 8 hex digits: what the reader checks a closed segment against."""
+    crc = 0
+    with open(path, "rb") as handle:
+        while chunk := handle.read(1 << 20):
+            crc = zlib.crc32(chunk, crc)
+    return f"{crc:08x}"
 
 
 def _fsync_file(path: pathlib.Path) -> None:

@@ -24,7 +24,7 @@ def _nodes(context):
     duration_s = float(LaunchConfiguration("duration_s").perform(context))
     law = LaunchConfiguration("law").perform(context)
     specs = node_specs(GraphSpec.from_parameters({"duration_s": duration_s}, {"program_file": program_file},
-                                                 {"right": {"law": law}, "left": {"law": law}}))
+                                                 {"right": {"law": law}, "left": {"law": law}}).with_session())
     return [
         Node(package=s.package, executable=s.executable, namespace=s.namespace, output="screen",
              parameters=[{**s.parameters, "use_sim_time": s.use_sim_time}])

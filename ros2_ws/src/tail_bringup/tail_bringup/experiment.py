@@ -46,10 +46,12 @@ summary folder -- is one line on stderr, exit code 2, and nothing is written.
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import json
 import math
 import pathlib
 import re
+import shutil
 from typing import Any, Mapping
 
 import yaml
@@ -57,7 +59,8 @@ import yaml
 from tail_analysis.sweep_summary import plot_response_curves, response_ratio, step_responses, write_csv
 from tail_bags.reader import read_bag
 from tail_common.config import flatten, from_mapping, param, validate
-from tail_common.errors import ConfigError
+from tail_common.errors import ConfigError, InvalidRunError
+from tail_common.files import check_output_dir, load_yaml_file
 from tail_common.parameters import TAILS
 from tail_common.segments import OPEN_END
 from tail_excitation.generator_settings import GeneratorSettings
@@ -123,13 +126,16 @@ class Experiment:
             return response_ratio(self.program.output)
         return 0.5 if self.summary.response == "subharmonic" else 1.0
 
-    def graph(self, program_file: pathlib.Path) -> GraphSpec:
-        """The run's graph, the generator playing ``program_file`` (the runner adds duration and start-up waits)."""
+    def graph(self, program_file: pathlib.Path, program: ExcitationProgram | None = None) -> GraphSpec:
+        """The run's graph, the generator playing ``program_file`` (the runner adds duration and start-up waits).
+
+        ``program``: the program itself when ``program_file`` is not written yet (checks only).
+        """
         present = [t for t in TAILS if self.controllers.get(t) is not None]
         wait = "both" if len(present) == 2 else present[0] if present else "none"
-        return GraphSpec(self.plant.replace(wait_for_controllers=wait),
-                         GeneratorSettings(program_file=str(program_file)),
-                         self.controllers)
+        generator = GeneratorSettings(program_file=str(program_file))
+        return GraphSpec(self.plant.replace(wait_for_controllers=wait), generator, self.controllers,
+                         program=program)
 
 
 def _mapping(value: Any, where: str) -> dict:
@@ -273,9 +279,49 @@ def experiment_from_mapping(document: Mapping[str, Any]) -> Experiment:
     program = program_from_mapping(program_doc, where="experiment.excitation_program")
     summary = from_mapping(SummarySettings, _mapping(doc.get("summary"), "experiment.summary"),
                            where="experiment.summary", require_all=False)
-    return Experiment(name, texts["description"], texts["reference"], float(duration_s),
-                      PlantSpec.from_parameters(plant, where="experiment.plant"), controllers, program, summary,
-                      dict(document))
+    plant_spec = PlantSpec.from_parameters(plant, where="experiment.plant")
+    _check_controllers(controllers, plant_spec, program)
+    experiment = Experiment(name, texts["description"], texts["reference"], float(duration_s), plant_spec, controllers,
+                            program, summary, dict(document))
+    experiment.graph(pathlib.Path("-"), program)  # (the graph's own checks: hardware limits, rates, base acceleration)
+    return experiment
+
+
+def _check_controllers(controllers: Mapping, plant: PlantSpec, program: ExcitationProgram) -> None:
+    """Start each tail's controller core for the rig and apply the program's controller events, in order.
+
+    What the run's controllers would refuse -- a law that cannot start (a
+    neural network trained for another rate), a schedule entry naming an
+    unknown or read-only parameter or a value the law cannot run with -- is
+    refused here, before anything runs, with the same one-line reason
+    (``run_experiment --check`` checks everything the run checks).
+    """
+    from tail_controllers.core import TailControllerCore
+    from tail_controllers.settings import with_parameters
+    from tail_excitation.programs import ControllerEvent
+    from tail_model.rig import load_rig_config
+
+    rig = plant.rig or load_rig_config(plant.rig_file or None)
+    events = sorted((e for e in program.events if isinstance(e, ControllerEvent)), key=lambda e: e.at_s)
+    for tail in TAILS:
+        spec = controllers.get(tail)
+        if spec is None:
+            continue
+        try:
+            core = TailControllerCore(tail, spec.setup(tail), spec.settings(tail), rig)
+        except ConfigError as err:
+            raise ConfigError(f"experiment.controllers.{tail}: {err}") from None
+        for event in events:
+            if event.tail not in (tail, "both"):
+                continue
+            try:
+                settings = with_parameters(core.settings, event.parameters, core.setup)
+                if event.enabled is not None:
+                    settings = dataclasses.replace(settings, enabled=event.enabled)
+                core.configure(settings)
+            except ConfigError as err:
+                raise ConfigError(f"the {tail} controller would refuse its change at {event.at_s:g} s "
+                                  f"(experiment.schedule or a controller event): {err}") from None
 
 
 def _preset_dir() -> pathlib.Path:
@@ -305,12 +351,9 @@ def _read_document(source: str) -> dict:
     path = pathlib.Path(source)
     if not path.is_file() and not source.endswith((".yaml", ".yml")) and source in preset_names():
         path = preset_path(source)
-    if not path.is_file():
+    if not path.exists():
         raise ConfigError(f"experiment file {source} does not exist (and is no preset; see --list)")
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path} is not valid YAML ({str(err).splitlines()[0]})") from None
+    doc = load_yaml_file(path, "experiment file")
     if not isinstance(doc, Mapping):
         raise ConfigError(f"{path} must hold a YAML mapping")
     return dict(doc)
@@ -367,12 +410,43 @@ def run(experiment: Experiment, bag: pathlib.Path, output: pathlib.Path, *, proc
     adds the response curve computed from the live samples (``live_steps``)
     and whether it equals the one read from the bag.
     """
-    from .recorded_run import Recording, record_run
-
     for path, what in ((bag, "bag"), (output, "summary folder")):
         if path.exists():
             raise ConfigError(f"{what} {path} exists already; choose another (nothing was overwritten)")
+    check_output_dir(output.parent, "summary folder's parent")
+    check_output_dir(bag.parent, "bag folder")
     output.mkdir(parents=True)
+    try:
+        return _run(experiment, bag, output, processes=processes, domain_id=domain_id, progress=progress,
+                    recorder=recorder, live=live)
+    except (ConfigError, InvalidRunError) as err:
+        # A failed run leaves nothing in the way of its rerun: no summary folder, the bag set aside (kept).
+        shutil.rmtree(output, ignore_errors=True)
+        kept = _set_aside(bag, "invalid" if isinstance(err, InvalidRunError) else "failed")
+        raise type(err)(f"{err}" + (f" (its bag is kept as {kept})" if kept else "")) from None
+    except BaseException:
+        shutil.rmtree(output, ignore_errors=True)
+        _set_aside(bag, "failed")
+        raise
+
+
+def _set_aside(bag: pathlib.Path, why: str) -> pathlib.Path | None:
+    """Rename the bag of a run that did not complete to ``<bag>.<why>-<UTC time>``; the new path, or None."""
+    if not bag.exists():
+        return None
+    stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    target = bag.with_name(f"{bag.name}.{why}-{stamp}")
+    try:
+        bag.rename(target)
+    except OSError:
+        return bag
+    return target
+
+
+def _run(experiment: Experiment, bag: pathlib.Path, output: pathlib.Path, *, processes, domain_id, progress, recorder,
+         live) -> dict:
+    from .recorded_run import Recording, record_run
+
     program_file = output / "excitation_program.yaml"
     write_program(program_file, experiment.program)
     experiment_file = output / "experiment.yaml"

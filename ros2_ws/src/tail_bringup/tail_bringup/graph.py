@@ -74,6 +74,7 @@ class InProcessGraph:
     """
 
     def __init__(self, spec: GraphSpec, extra: tuple = (), domain_id: int | None = None):
+        spec = spec.with_session()
         self.spec = spec
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
@@ -188,15 +189,20 @@ class NodeSpec:
 
 
 def node_specs(spec: GraphSpec) -> list[NodeSpec]:
-    """The graph's processes in start order (controllers and generator first, the plant -- the clock -- last)."""
+    """The graph's processes in start order (controllers and generator first, the plant -- the clock -- last).
+
+    When the plant names its session (:meth:`GraphSpec.with_session`, which both graphs and the launch file
+    call), the controllers and the generator are bound to it: they ignore any other rig on the domain.
+    """
+    session = {"session_id": spec.plant.session_id} if spec.plant.session_id else {}
     specs = [NodeSpec(f"{tail}_controller", "tail_controllers", "tail_controller", tail_namespace(tail),
-                      dict(spec.controllers[tail].parameters), True)
+                      {**spec.controllers[tail].parameters, **session}, True)
              for tail in spec.present_tails]
     generator = spec.generator_parameters()
     if generator is not None:
         # The program is held until the plant and every controller are matched to its segments (see
         # tail_excitation.generator_node): discovery across processes can take seconds on a loaded machine.
-        generator = {"min_segment_subscribers": 1 + len(specs), **generator}
+        generator = {"min_segment_subscribers": 1 + len(specs), **generator, **session}
         specs.append(NodeSpec("excitation_generator", "tail_excitation", "excitation_generator", None,
                               generator, True))
     specs.append(NodeSpec("plant_simulator", "tail_plant_sim", "plant_simulator", None, spec.plant.parameters(),
@@ -212,6 +218,7 @@ class ProcessGraph:
     """
 
     def __init__(self, spec: GraphSpec, env: Mapping[str, str] | None = None, log_dir: str | None = None):
+        spec = spec.with_session()
         self.spec = spec
         self.env = dict(os.environ if env is None else env)
         self.log_dir = log_dir

@@ -22,11 +22,12 @@ import dataclasses
 import difflib
 from typing import Any, Mapping
 
+from tail_common.actuator_limits import check_within_limits
 from tail_common.config import flatten, from_mapping, to_mapping, unflatten
 from tail_common.errors import ConfigError
 from tail_common.parameters import TAILS, PlantParameters, load_plant_parameters
 from tail_controllers.settings import default_settings, default_setup, setup_with_parameters, with_parameters
-from tail_excitation.generator_settings import GeneratorSettings
+from tail_excitation.generator_settings import GeneratorSettings, program_from_settings
 from tail_model.rig import RigConfig, load_rig_config
 from tail_plant_sim.settings import PlantNodeSettings
 
@@ -137,6 +138,20 @@ class ControllerSpec:
         """The law the controller starts with."""
         return str(self.parameters.get("law", "zero"))
 
+    def setup(self, tail: str):
+        """The controller's read-only setup for ``tail`` (its safety limits, ...), as the node will build it."""
+        plant = load_plant_parameters(self.parameters.get("model_file") or None)
+        base = default_setup(tail, plant)
+        known = flatten(to_mapping(base))
+        return setup_with_parameters(base, {k: v for k, v in self.parameters.items() if k in known})
+
+    def settings(self, tail: str):
+        """The controller's starting run-time settings for ``tail``."""
+        plant = load_plant_parameters(self.parameters.get("model_file") or None)
+        base = default_settings(tail, plant)
+        known = flatten(to_mapping(base))
+        return with_parameters(base, {k: v for k, v in self.parameters.items() if k in known})
+
 
 @dataclasses.dataclass(frozen=True)
 class GraphSpec:
@@ -146,12 +161,41 @@ class GraphSpec:
     generator: GeneratorSettings | None = None
     controllers: Mapping[str, ControllerSpec | None] = dataclasses.field(
         default_factory=lambda: {t: ControllerSpec() for t in TAILS})
+    #: The generator's program when its file is not written yet (checked instead of reading the file).
+    program: Any = dataclasses.field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         unknown = sorted(set(self.controllers) - set(TAILS))
         if unknown:
             raise ConfigError(f"controllers: unknown tail {unknown[0]!r}; accepted: {', '.join(TAILS)}")
         object.__setattr__(self, "controllers", {t: self.controllers.get(t) for t in TAILS})
+        self._check_against_the_rig()
+
+    def _check_against_the_rig(self) -> None:
+        """What the nodes would refuse once running, refused now: limits beyond the rig's hardware, another rate.
+
+        Every controller's safety limits must lie within the rig's PZT limits
+        and its ``sample_rate_hz`` (when given) must be the rig's; the program's
+        sine amplitudes on the shaker within the shaker's limit (random steps
+        are clipped and counted by the plant at run time).
+        """
+        rig = self.plant.rig or load_rig_config(self.plant.rig_file or None)
+        for tail, spec in self.controllers.items():
+            if spec is None:
+                continue
+            safety = spec.setup(tail).safety
+            check_within_limits(safety.voltage_limit_v, safety.slew_limit_v_per_s, rig.max_pzt_voltage_v,
+                                rig.max_pzt_slew_v_per_s, f"the {tail} controller")
+            rate = spec.parameters.get("sample_rate_hz", 0.0)
+            if rate and rate != rig.sample_rate_hz:
+                raise ConfigError(f"the {tail} controller is set to sample_rate_hz = {rate:g} but the rig samples at "
+                                  f"{rig.sample_rate_hz:g} Hz; give the rig's rate or 0 (take the rig's)")
+        if self.generator is not None:
+            program = self.program if self.program is not None else program_from_settings(self.generator)
+            peak = program.peak_amplitude_g()
+            if program.output == "shaker" and peak > rig.max_base_accel_g:
+                raise ConfigError(f"the excitation program asks for {peak:g} g of base acceleration; the rig's shaker "
+                                  f"gives at most {rig.max_base_accel_g:g} g (rig.max_base_accel_g)")
 
     @classmethod
     def from_parameters(cls, plant: Mapping[str, Any] | None = None, generator: Mapping[str, Any] | None = None,
@@ -168,6 +212,14 @@ class GraphSpec:
     def present_tails(self) -> tuple[str, ...]:
         """Tails with a controller."""
         return tuple(t for t in TAILS if self.controllers[t] is not None)
+
+    def with_session(self) -> "GraphSpec":
+        """A copy whose plant names its session (a new random id if it names none), for every node to take."""
+        if self.plant.session_id:
+            return self
+        from tail_model.rig import new_session_id
+
+        return dataclasses.replace(self, plant=dataclasses.replace(self.plant, session_id=new_session_id()))
 
     def with_plant(self, **settings: Any) -> "GraphSpec":
         """A copy with plant-node settings changed (``duration_s=...``)."""

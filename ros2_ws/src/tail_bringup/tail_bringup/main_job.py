@@ -40,6 +40,7 @@ import numpy as np
 from tail_bags.reader import read_bag
 from tail_common.config import param, validate
 from tail_common.errors import ConfigError
+from tail_common.files import check_output_dir
 from tail_common.parameters import TAILS
 from tail_common.ros.collector import SampleCollector
 from tail_common.run_record import RunRecord
@@ -116,9 +117,8 @@ class MainJobSpec:
 
 def run_main_job(spec: MainJobSpec) -> dict:
     """Run the experiment open loop, then closed loop; returns the summary also written to summary.json."""
-    out = pathlib.Path(spec.output_dir)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"output directory {out} is a file; give a directory (--output-dir)")
+    out = check_output_dir(spec.output_dir, "output directory (--output-dir)")
+    check_output_dir(spec.bag_dir, "bag directory (--bag-dir)")
     out.mkdir(parents=True, exist_ok=True)
     program = parametric_resonance_program(spec.amplitude_g, spec.frequency_hz, spec.pluck_tail,
                                            spec.pluck_ue, spec.pluck_at_s)

@@ -48,7 +48,7 @@ from typing import Any, Callable, Mapping
 from tail_bags.recorder import BagRecorderNode, RecorderSettings, node_parameters, spin_until_quiet
 from tail_bags.writer import WriterStats
 from tail_common.config import from_mapping, to_mapping
-from tail_common.errors import BagError
+from tail_common.errors import BagError, InvalidRunError
 from tail_common.parameters import TAILS
 from tail_common.ros.collector import SampleCollector
 from tail_common.ros.stamps import ns_from_stamp
@@ -123,6 +123,8 @@ class RecordedRun:
     fault: str | None
     stats: WriterStats | None
     stopped_early: bool
+    #: Why the lockstep run is invalid (a wall-clock fallback fired), None when it is valid; see record_run.
+    invalid: str | None = None
 
 
 def _subscribers_per_strain_topic(spec: GraphSpec, collect: bool) -> int:
@@ -142,13 +144,21 @@ def record_run(graph: GraphSpec, recording: Recording, *, domain_id: int | None 
     domain_id : DDS domain (None = the environment's ROS_DOMAIN_ID)
     stop : ``stop(collector)`` -> True ends the run early (checked while spinning)
     progress : called with the rig time (s) every ``progress_period_s`` of wall time
+
+    Raises :class:`BagError` at once when the recorder cannot write (the disk is full: within one segment) or
+    a graph process exits during the run, and :class:`InvalidRunError` after a complete run whose lockstep
+    was broken by a wall-clock fallback (the plant's ``invalid_reason``; the bag is closed and kept).
     """
     if recording.bag_path.exists():
         raise BagError(f"bag {recording.bag_path} exists already; choose a new path (nothing was overwritten)")
     graph = graph.with_plant(duration_s=float(recording.duration_s),
                              min_strain_subscribers=_subscribers_per_strain_topic(graph, recording.collect))
     runner = _run_processes if recording.processes else _run_in_process
-    return runner(graph, recording, domain_id=domain_id, stop=stop, tick=_Ticker(progress, progress_period_s))
+    run = runner(graph, recording, domain_id=domain_id, stop=stop, tick=_Ticker(progress, progress_period_s))
+    if run.invalid:
+        raise InvalidRunError(f"the lockstep run recorded in {run.bag_path} is invalid: {run.invalid}; its samples "
+                              "are not the deterministic ones (the bag is kept); rerun it")
+    return run
 
 
 class _Ticker:
@@ -187,6 +197,9 @@ def _run_in_process(graph: GraphSpec, recording: Recording, *, domain_id, stop, 
         stopped = False
         while not graph.plant.done:
             graph.spin_once()
+            if rec.writer.error is not None:
+                raise BagError(f"the recorder cannot write {recording.bag_path}: {rec.writer.error}; the run was "
+                               "stopped (free space, then rerun)")
             tick(graph.plant.rig.t_s)
             if stop is not None and stop(collector):
                 stopped = True
@@ -198,7 +211,8 @@ def _run_in_process(graph: GraphSpec, recording: Recording, *, domain_id, stop, 
         stats = rec.close()
         fault = str(graph.plant.fault) if graph.plant.fault else None
         rig_time_s = graph.plant.rig.t_s
-    return RecordedRun(recording.bag_path, rig_time_s, time.monotonic() - wall0, fault, stats, stopped)
+        invalid = graph.plant.invalid_reason
+    return RecordedRun(recording.bag_path, rig_time_s, time.monotonic() - wall0, fault, stats, stopped, invalid)
 
 
 def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, tick) -> RecordedRun:
@@ -248,6 +262,7 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
             plant_proc = processes.processes["plant_simulator"]
             while not plant_end and plant_proc.poll() is None:
                 executor.spin_once(timeout_sec=0.05)
+                _check_processes(processes.processes, recorder, log_dir)
                 tick(rig_time[0])
                 if stop is not None and stop(monitor if collect else None):
                     stopped = True
@@ -281,7 +296,27 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
         executor.shutdown()
         monitor.destroy_node()
         rclpy.shutdown(context=context)
-    return RecordedRun(bag_path, rig_time[0], time.monotonic() - wall0, fault, None, stopped)
+    return RecordedRun(bag_path, rig_time[0], time.monotonic() - wall0, fault, None, stopped,
+                       plant_end.get("invalid_reason") or None)
+
+
+def _last_line(log_dir, name: str) -> str:
+    """The last line of a process's log (its one-line error), or an empty string."""
+    if not log_dir:
+        return ""
+    try:
+        lines = [line for line in (log_dir / f"{name}.log").read_text(errors="replace").splitlines() if line.strip()]
+    except OSError:
+        return ""
+    return f": {lines[-1][:300]}" if lines else ""
+
+
+def _check_processes(processes: Mapping[str, subprocess.Popen], recorder: subprocess.Popen, log_dir) -> None:
+    """Stop the run at once when a graph process or the recorder has exited before the plant's end."""
+    for name, proc in [*processes.items(), ("bag_recorder", recorder)]:
+        if name != "plant_simulator" and proc.poll() is not None:
+            raise BagError(f"{name} exited with code {proc.returncode} during the run{_last_line(log_dir, name)}"
+                           + (f" (log {log_dir / (name + '.log')})" if log_dir else ""))
 
 
 def _wait_for_recorder_to_catch_up(node, executor, process: subprocess.Popen, fqns: set[str],

@@ -12,12 +12,14 @@ error                      raised when
 :class:`BagError`          a bag cannot be written or read (a :class:`ConfigError`: bad input)
 :class:`ConvergenceError`  a Newton iteration of the analysis did not converge
 :class:`EscapeFault`       a tail left its softening potential well: the run stops, never NaN
+:class:`InvalidRunError`   a lockstep run's samples were changed by a wall-clock fallback (a
+                           timeout, a watchdog): the run finished but is not the deterministic one
 =========================  ==================================================================
 """
 
 from __future__ import annotations
 
-__all__ = ["TestbedError", "ConfigError", "BagError", "ConvergenceError", "EscapeFault"]
+__all__ = ["TestbedError", "ConfigError", "BagError", "ConvergenceError", "EscapeFault", "InvalidRunError"]
 
 
 class TestbedError(Exception):
@@ -58,3 +60,11 @@ class EscapeFault(TestbedError, RuntimeError):
             f"(|u| = {abs(strain_ue):.4g} ue > {limit_ue:.4g} ue): the response left the model's validity; "
             "lower the excitation or add damping/control"
         )
+
+
+class InvalidRunError(TestbedError, RuntimeError):
+    """A lockstep run finished, but a wall-clock fallback fired in it: its samples are not the deterministic ones.
+
+    The message names the fallback and the rig time; the run's bag (if any)
+    is complete and kept, and says the same in the plant's diagnostics.
+    """

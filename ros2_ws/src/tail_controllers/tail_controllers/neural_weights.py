@@ -33,6 +33,7 @@ import pathlib
 from typing import Any, Mapping
 
 from tail_common.errors import ConfigError
+from tail_common.files import read_text_file
 from tail_common.parameters import TAILS
 from tail_common.resources import package_config_path
 
@@ -52,6 +53,8 @@ __all__ = ["FORMAT", "VERSION", "NeuralWeights", "save_weights", "load_weights",
 FORMAT = "tail_controllers.neural_weights"
 #: Current file version (a file of another version is refused).
 VERSION = 1
+#: Largest weight file read (the shipped ones are about 10 kB).
+MAX_FILE_BYTES = 4 * 1024 * 1024
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -147,12 +150,15 @@ def load_weights(path: str | pathlib.Path, tail: str, sample_rate_hz: float,
     """
     path = pathlib.Path(path)
     where = f"neural weight file {path}"
+    text = read_text_file(path, "neural weight file")
+    if len(text) > MAX_FILE_BYTES:
+        raise ConfigError(f"{where} is {len(text)} bytes; a weight file is a few kB (at most {MAX_FILE_BYTES})")
     try:
-        document = json.loads(path.read_text())
-    except OSError as err:
-        raise ConfigError(f"{where} cannot be read: {err.strerror or err}") from None
+        document = json.loads(text)
     except ValueError as err:
-        raise ConfigError(f"{where} is not JSON: {err}") from None
+        raise ConfigError(f"{where} is not JSON: {str(err)[:120]}") from None
+    except RecursionError:
+        raise ConfigError(f"{where} is nested too deeply to be a weight file") from None
     if not isinstance(document, dict) or document.get("format") != FORMAT:
         raise ConfigError(f"{where} is not a neural weight file (format {FORMAT!r} expected)")
     if document.get("version") != VERSION:

@@ -13,10 +13,16 @@ plus each controller): in lockstep the plant waits for the first segment, so
 every controller then has the program before the first sample however long
 discovery takes (a controller waits only ``segment_wait_s`` for a segment).
 It waits at most ``subscriber_wait_s`` of wall time, then starts and warns.
+
+Every segment names the rig session it is for (``session_id``; empty = the
+session of the first rig description on ``/rig/description``): the plant and
+the controllers drop segments of another session, so two graphs on one domain
+do not drive each other's rig. The program is held until the session is known.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 
@@ -26,11 +32,13 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 
 from tail_common.json_documents import encode_document
+from tail_common.ros.description import subscribe_rig_description
 from tail_common.ros.node_main import run_node
-from tail_common.ros.parameters import config_from_node, declare_config
+from tail_common.ros.parameters import config_from_node, declare_config, declare_value, refuse_undeclared_overrides
 from tail_common.ros.qos import LATCHED_QOS
 from tail_common.ros.stamps import ns_from_stamp
 from tail_common.segments import OPEN_END, Segment, encode, shifted
+from tail_common.session import check_session_id
 from tail_common.topics import PROGRAM_SCHEMA, PROGRAM_TOPIC, PROGRESS_SCHEMA, PROGRESS_TOPIC, SEGMENTS_TOPIC
 
 from .generator_settings import GeneratorSettings, program_from_settings
@@ -46,6 +54,9 @@ class ExcitationGeneratorNode(Node):
         super().__init__("excitation_generator", **kwargs)
         declare_config(self, "", GeneratorSettings(), read_only=True)
         self.settings: GeneratorSettings = config_from_node(self, "", GeneratorSettings)
+        session_id = declare_value(self, "session_id", "", "rig session the segments are for; empty = the session "
+                                   "of the first rig description", read_only=True)
+        self.session_id: str | None = check_session_id(session_id) if session_id else None
         self.program = program_from_settings(self.settings)
         self._segments = self.program.segments()
         self._segment_pub = self.create_publisher(String, SEGMENTS_TOPIC, LATCHED_QOS)
@@ -55,6 +66,7 @@ class ExcitationGeneratorNode(Node):
         self._program_pub.publish(String(data=encode_document(PROGRAM_SCHEMA,
                                                               {"program": program_to_mapping(self.program)})))
         self.create_subscription(ClockMsg, "/clock", self._on_clock, 10)
+        self._description_sub = subscribe_rig_description(self, self._on_rig_description)
         self._published: list[Segment] = []
         self._offset_ns: int | None = None
         self._last_progress_ns = None
@@ -69,13 +81,21 @@ class ExcitationGeneratorNode(Node):
             else:
                 self._hold_timer = self.create_timer(0.05, self._check_hold,
                                                      clock=Clock(clock_type=ClockType.STEADY_TIME))
+        refuse_undeclared_overrides(self)
         duration = self.program.duration_s
         self.get_logger().info(
             f"program: {self.program.step_count()} step(s), {self.program.output} output, "
             f"{'until stopped' if duration is None else f'{duration:g} s'}"
         )
 
+    def _on_rig_description(self, description, error) -> None:
+        if description is not None and self.session_id is None:
+            self.session_id = description.session_id
+            self.get_logger().info(f"segments for the rig session {self.session_id} ({description.source})")
+
     def _subscribers_ready(self) -> bool:
+        if self.session_id is None:
+            return False  # (held until the rig names its session: without it every segment would be dropped)
         if self._segment_pub.get_subscription_count() >= self.settings.min_segment_subscribers:
             return True
         if time.monotonic() < self._hold_until:
@@ -104,7 +124,7 @@ class ExcitationGeneratorNode(Node):
             seg = next(self._segments, None)
             if seg is None:
                 break
-            seg = shifted(seg, self._offset_ns)
+            seg = dataclasses.replace(shifted(seg, self._offset_ns), session_id=self.session_id)
             self._published.append(seg)
             self._segment_pub.publish(String(data=encode(seg)))
 

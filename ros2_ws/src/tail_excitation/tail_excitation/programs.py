@@ -55,6 +55,7 @@ from scipy import signal
 from tail_common.acquisition import check_sample_rate_hz
 from tail_common.config import from_mapping, param, to_mapping, validate
 from tail_common.errors import ConfigError
+from tail_common.files import load_yaml_file
 from tail_common.parameters import TAILS
 from tail_common.segments import OPEN_END, OUTPUTS, Event, Segment, StepInfo, check_controller_event
 
@@ -80,6 +81,20 @@ DIRECTIONS = ("up", "down", "up_down", "down_up")
 
 def _ns(seconds: float) -> int:
     return int(round(seconds * 1e9))
+
+
+#: Most points a sweep may have and longest program accepted (s): far beyond any experiment (the presets
+#: have at most 81 points and 47 min), so that a typo (``step_hz: 1e-9``, ``duration_s: 1e7``) is refused in
+#: one line at once instead of hanging or exhausting memory in the run that follows.
+MAX_SWEEP_POINTS = 100_000
+MAX_PROGRAM_S = 1.0e6
+
+
+def _check_points(kind: str, start: float, stop: float, step: float, unit: str) -> None:
+    points = math.floor(abs(stop - start) / step + 1e-9) + 1
+    if points > MAX_SWEEP_POINTS:
+        raise ConfigError(f"{kind} from {start:g} to {stop:g} {unit} in steps of {step:g} {unit} has {points:.3g} "
+                          f"points; accepted: at most {MAX_SWEEP_POINTS} (raise the step)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -114,6 +129,7 @@ class FrequencySweepStep:
 
     def __post_init__(self) -> None:
         validate(self)
+        _check_points("frequency_sweep", self.start_hz, self.stop_hz, self.step_hz, "Hz")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -131,6 +147,7 @@ class AmplitudeSweepStep:
 
     def __post_init__(self) -> None:
         validate(self)
+        _check_points("amplitude_sweep", self.start_g, self.stop_g, self.step_g, "g")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -144,7 +161,7 @@ class RandomStep:
         0.0, description="4th-order Butterworth band limit; 0 = white up to Nyquist", unit="Hz", ge=0.0
     )
     sample_rate_hz: float = param(2000.0, description="output sample rate of the generator", unit="Hz", gt=0.0)
-    block_s: float = param(1.0, description="length of each published block", unit="s", gt=0.0)
+    block_s: float = param(1.0, description="length of each published block", unit="s", gt=0.0, le=10.0)
     kind: str = param("random", description="step kind", choices=("random",))
 
     def __post_init__(self) -> None:
@@ -335,6 +352,9 @@ class ExcitationProgram:
             if getattr(s, "duration_s", 1.0) == 0.0 and i != len(self.steps) - 1:
                 raise ConfigError(f"steps[{i}].duration_s = 0 (until stopped) is only allowed for the last step")
         end = self.duration_s
+        if end is not None and end > MAX_PROGRAM_S:
+            raise ConfigError(f"the program lasts {end:.4g} s; accepted: at most {MAX_PROGRAM_S:g} s "
+                              f"({MAX_PROGRAM_S / 86400:.1f} days); shorten its steps")
         for i, e in enumerate(self.events):
             if type(e) not in EVENT_KINDS.values():
                 raise ConfigError(f"events[{i}] is not an event")
@@ -371,6 +391,16 @@ class ExcitationProgram:
         if isinstance(s, FrequencySweepStep):
             return s.start_hz, s.stop_hz, s.step_hz
         return s.start_g, s.stop_g, s.step_g
+
+    def peak_amplitude_g(self) -> float:
+        """Largest sine amplitude of the program's steps, g (random steps, whose peaks are not bounded, aside)."""
+        peak = 0.0
+        for s in self.steps:
+            if isinstance(s, (SineStep, FrequencySweepStep)):
+                peak = max(peak, s.amplitude_g)
+            elif isinstance(s, AmplitudeSweepStep):
+                peak = max(peak, s.start_g, s.stop_g)
+        return peak
 
     def step_count(self) -> int:
         """Number of program steps, each sweep point counting as one."""
@@ -553,12 +583,7 @@ def program_from_mapping(data: Mapping[str, Any], *, where: str = "excitation_pr
 def load_program(path: str | pathlib.Path) -> ExcitationProgram:
     """Read an excitation program file (top-level key ``excitation_program`` optional)."""
     path = pathlib.Path(path)
-    if not path.is_file():
-        raise ConfigError(f"excitation program {path} does not exist; pass an existing YAML file")
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path} is not valid YAML ({str(err).splitlines()[0]})") from None
+    doc = load_yaml_file(path, "excitation program")
     if isinstance(doc, Mapping) and set(doc) == {"excitation_program"}:
         doc = doc["excitation_program"]
     try:

@@ -8,6 +8,7 @@ import pathlib
 import sys
 
 from tail_common.errors import ConfigError, ConvergenceError
+from tail_common.files import check_output_dir
 from tail_common.parameters import load_plant_parameters
 
 from ..response_curves import (
@@ -53,6 +54,7 @@ def _run(prog: str, doc: str, argv, body, extra=None) -> int:
             raise ConfigError("no preset given; run with --list to see them")
         preset = _get(presets, args.preset)
         plant = load_plant_parameters(args.plant)
+        check_output_dir(args.output_dir, "output directory (--output-dir)")
         for line in body(plant, preset, pathlib.Path(args.output_dir), args):
             print(line)
     except (ConfigError, ConvergenceError) as err:

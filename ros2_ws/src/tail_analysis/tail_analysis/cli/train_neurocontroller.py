@@ -9,6 +9,7 @@ import sys
 import time
 
 from tail_common.errors import ConfigError
+from tail_common.files import check_output_dir
 from tail_common.parameters import TAILS, load_plant_parameters
 
 from ..neural_training.data import records_from_run
@@ -52,6 +53,7 @@ def main(argv=None) -> None:
     """Entry point of ``ros2 run tail_analysis train_neurocontroller``."""
     args = _parse(sys.argv[1:] if argv is None else argv)
     try:
+        check_output_dir(args.output_dir, "output directory (--output-dir)")  # (before minutes of training)
         plant, rig = load_plant_parameters(), training_rig()
         started = time.monotonic()
         runs = training_runs(plant, rig, args.amplitude_g, args.frequency_hz, args.duration_s, args.voltage_v,

@@ -11,7 +11,7 @@ import dataclasses
 import sys
 
 from tail_common.config import describe_range
-from tail_common.errors import ConfigError
+from tail_common.errors import ConfigError, InvalidRunError
 from tail_common.parameters import TAILS
 
 from ..main_job import MainJobSpec, run_main_job
@@ -85,6 +85,9 @@ def main(argv=None) -> None:
     except ConfigError as err:
         print(f"main_job: error: {err}", file=sys.stderr)
         raise SystemExit(2)
+    except InvalidRunError as err:
+        print(f"main_job: error: {err}", file=sys.stderr)
+        raise SystemExit(3)
     except KeyboardInterrupt:
         raise SystemExit(130)
     (print_neural_comparison if spec.neural else print_summary)(summary, spec.output_dir)

@@ -12,7 +12,7 @@ import pathlib
 import sys
 import time
 
-from tail_common.errors import BagError, ConfigError
+from tail_common.errors import BagError, ConfigError, InvalidRunError
 from tail_common.parameters import TAILS
 from tail_common.segments import OPEN_END
 
@@ -115,6 +115,9 @@ def main(argv=None) -> None:
     except (ConfigError, BagError) as err:
         print(f"run_experiment: error: {err}", file=sys.stderr)
         raise SystemExit(2)
+    except InvalidRunError as err:
+        print(f"run_experiment: error: {err}", file=sys.stderr)
+        raise SystemExit(3)
     except KeyboardInterrupt:
         raise SystemExit(130)
     print(f"{experiment.name}: {summary['samples']} samples, {summary['rig_time_s']:.1f} s rig time in "
