@@ -22,6 +22,7 @@ from tail_common.ros.description import publish_rig_description
 from tail_common.ros.node_main import make_executor
 from tail_common.ros.qos import LOCKSTEP_QOS
 from tail_common.ros.stamps import ns_from_stamp, stamp_from_ns
+from tail_common.session import tag_frame
 from tail_common.testing import installed_executable
 from tail_common.topics import command_topic, enable_service, power_topic, strain_topic
 from tail_controllers.controller_node import TailControllerNode
@@ -119,16 +120,18 @@ def test_process_graph_with_cubic_and_ppf_controllers_is_bit_identical_to_simula
 class _Bench:
     """A controller node and a stand-in rig in one executor: publish a sample, wait for its answer."""
 
-    def __init__(self, domain, **parameters):
+    def __init__(self, domain, rig=RIG, **parameters):
         parameters.setdefault("segment_wait_s", 0.05)  # there is no excitation generator here
+        self.period_ns = rig.sample_period_ns
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = TailControllerNode(context=self.context, namespace="/right_tail",
                                        parameter_overrides=[Parameter(k, value=v) for k, v in parameters.items()])
         self.rig = Node("stand_in_rig", context=self.context)
-        self.description = publish_rig_description(self.rig, describe(RIG, "bench"))  # the rig's facts, latched
+        self.description = publish_rig_description(self.rig, describe(rig, "bench"))  # the rig's facts, latched
         self.strain = self.rig.create_publisher(JointState, strain_topic("right"), LOCKSTEP_QOS)
         self.commands = {}
+        self.sequence = []
         self.answers = 0
         self.extra_commands = []
         self.power = []
@@ -144,6 +147,7 @@ class _Bench:
 
     def _on_command(self, msg):
         stamp = ns_from_stamp(msg.header.stamp)
+        self.sequence.append((stamp, msg.effort[0]))  # every command, in the order it was published
         if stamp % PERIOD_NS:
             self.extra_commands.append((time.monotonic(), stamp, msg.effort[0]))
         else:
@@ -156,10 +160,15 @@ class _Bench:
             assert time.monotonic() < deadline, "timed out"
             self.executor.spin_once(timeout_sec=0.01)
 
-    def send(self, k, strain):
+    def sample(self, k, strain, session="bench", stamp_ns=None):
+        """A strain sample of this bench's rig (session ``bench``), stamped t_k (or ``stamp_ns``)."""
         msg = JointState(name=["right_tail"], position=[] if strain is None else [float(strain)], effort=[0.0])
-        msg.header.stamp = stamp_from_ns(k * PERIOD_NS)
-        self.strain.publish(msg)
+        msg.header.stamp = stamp_from_ns(k * PERIOD_NS if stamp_ns is None else stamp_ns)
+        msg.header.frame_id = tag_frame("right_tail_gage", session)
+        return msg
+
+    def send(self, k, strain):
+        self.strain.publish(self.sample(k, strain))
         self.spin_until(lambda: k * PERIOD_NS in self.commands)
         return self.commands[k * PERIOD_NS]
 
@@ -179,8 +188,8 @@ class _Bench:
 def bench(ros_domain):
     benches = []
 
-    def make(**parameters):
-        benches.append(_Bench(ros_domain, **parameters))
+    def make(rig=RIG, **parameters):
+        benches.append(_Bench(ros_domain, rig, **parameters))
         return benches[-1]
 
     yield make
@@ -210,6 +219,51 @@ def test_parameters_change_while_running_validated_with_their_reasons(bench):
     assert node.describe_parameter("safety.voltage_limit_v").read_only
 
 
+# Each change the first probe of the running graph found killing the controller (their checks ran only when
+# the estimator, filter or law was rebuilt, outside the on-set callback): refused at set time, the running law
+# untouched -- the same object, the same settings, the same next command as a controller never asked.
+_REFUSED_AT_SET_TIME = [
+    ("cubic_velocity", 2000.0, {"velocity.observer_bandwidth_hz": 1e9}, "too high for 2000 Hz sampling"),
+    ("cubic_velocity", 2000.0, {"law": "neural"}, "trained at sample rate 1000.0 Hz"),
+    ("cubic_velocity", 2000.0, {"tracker.band_high_hz": 5000.0}, "below Nyquist (1000 Hz)"),
+    ("cubic_velocity", 2000.0, {"velocity.lowpass_corner_hz": 5000.0}, "below Nyquist (1000 Hz)"),
+    ("neural", 1000.0, {"neural.weights_file": "neural_weights_left.json"}, "is for the left tail"),
+]
+
+
+@pytest.mark.parametrize("law, rate_hz, change, reason", _REFUSED_AT_SET_TIME,
+                         ids=[next(iter(c[2])) + "=" + str(next(iter(c[2].values()))) for c in _REFUSED_AT_SET_TIME])
+def test_a_change_the_law_cannot_run_with_is_refused_at_set_time_and_the_running_law_stays(bench, law, rate_hz,
+                                                                                          change, reason):
+    import dataclasses
+
+    from tail_common.resources import package_config_path
+    import tail_controllers
+
+    rig = dataclasses.replace(RIG, sample_rate_hz=rate_hz)
+    config = package_config_path("tail_controllers", tail_controllers.__file__, "neural_weights_left.json").parent
+    change = {k: str(config / v) if k == "neural.weights_file" else v for k, v in change.items()}
+    b = bench(rig, law=law)
+    period_ns = rig.sample_period_ns
+    strain = 30.0 * np.sin(2 * np.pi * 9.0 * np.arange(60) * period_ns * 1e-9)
+
+    def send(k, x):
+        b.strain.publish(b.sample(0, x, stamp_ns=k * period_ns))
+        b.spin_until(lambda: k * period_ns in b.commands)
+        return b.commands[k * period_ns]
+
+    volts = [send(k, x) for k, x in enumerate(strain[:30])]
+    law_object, settings = b.node.core.law, b.node.core.settings
+    results = b.node.set_parameters([Parameter(k, value=v) for k, v in change.items()])
+    assert not results[0].successful and reason in results[0].reason, results[0].reason
+    assert b.node.core.law is law_object and b.node.core.settings == settings
+    assert all(b.node.get_parameter(k).value != v for k, v in change.items())
+    volts += [send(k, x) for k, x in enumerate(strain[30:], start=30)]
+    core = make_controllers(PLANT, rig, {"law": law}, tails=("right",))["right"]
+    assert volts == [core.step(k * period_ns, x) for k, x in enumerate(strain)]
+    assert np.abs(volts).max() > 0.0 or law == "neural"
+
+
 def test_enable_service_switches_the_output_bumplessly_and_power_is_published(bench):
     settings = {"law": "linear_velocity", "transfer_time_s": 0.05, "power.publish_every_samples": 10}
     b = bench(**settings)
@@ -217,9 +271,7 @@ def test_enable_service_switches_the_output_bumplessly_and_power_is_published(be
     volts = [b.send(k, x) for k, x in enumerate(strain[:300])]
     # A re-sent sample (the plant re-sends an unanswered one) gets the same command; the law does not step.
     steps, answers = b.node.core.samples, b.answers
-    msg = JointState(name=["right_tail"], position=[123.0], effort=[0.0])
-    msg.header.stamp = stamp_from_ns(299 * PERIOD_NS)
-    b.strain.publish(msg)
+    b.strain.publish(b.sample(299, 123.0))
     b.spin_until(lambda: b.answers == answers + 1)
     assert b.node.core.samples == steps
     response = b.call_enable(False)
@@ -269,20 +321,80 @@ def test_hostile_strain_never_leaves_the_limits_and_silence_gives_zero_within_th
     assert all(abs(volts[k]) <= max(abs(volts[k - 1]) - 20.0, 0.0) + 1e-9 for k in invalid)
     assert np.all(volts[210:230] == 0.0)  # 20 invalid samples in a row: 0 V within 150 / 20 = 8 samples
     b.spin_until(lambda: any(_value(d, "invalid_samples") == str(len(invalid)) for d in b.diagnostics), 5.0)
-    # Silence: a zero command (stamped after the last sample) arrives once the watchdog time has passed.
-    b.spin_until(lambda: b.extra_commands, timeout_s=5.0)
+    # Silence: the watchdog ramps the drive to 0 V at the slew limit (commands stamped after the last sample),
+    # never sooner than the watchdog time (how soon after it is the watchdog's own test: test_laws.py).
+    b.spin_until(lambda: b.extra_commands and b.extra_commands[-1][2] == 0.0, timeout_s=10.0)
     arrived, stamp, effort = b.extra_commands[0]
-    assert effort == 0.0 and stamp == (len(strain) - 1) * PERIOD_NS + 1
-    assert timeout <= arrived - last_sent < timeout + 0.03 + 0.2  # one 0.03 s check period, plus scheduling
+    assert stamp == (len(strain) - 1) * PERIOD_NS + 1 and arrived - last_sent >= timeout
     b.spin_until(lambda: any(_value(d, "watchdog_trips") == "1" and d.status[0].level == DiagnosticStatus.ERROR
                              for d in b.diagnostics), 5.0)
     report = [d for d in b.diagnostics if _value(d, "watchdog_trips") == "1"][-1]
     assert float(_value(report, "saturation_time_s")) > 0.0 and int(_value(report, "amplitude_limit_hits")) > 0
     assert int(_value(report, "slew_limit_hits")) > 0
-    # Strain again: the law resumes, ramping from 0 V at the slew limit.
+    # Strain again: the law resumes, ramping from where the watchdog's ramp got (0 V) at the slew limit.
     assert abs(b.send(len(strain), 40.0)) <= 20.0
+    _assert_slew(b.sequence, 20.0)
 
 
+def _assert_slew(sequence, step_v):
+    """No two consecutive commands -- answers and watchdog ramp alike, in publication order -- differ by more."""
+    volts = np.array([0.0] + [v for _, v in sequence])
+    assert np.abs(np.diff(volts)).max() <= step_v * (1 + 1e-12), np.abs(np.diff(volts)).max()
+
+
+def test_a_stall_past_the_watchdog_at_a_large_command_never_steps_beyond_the_slew_limit(bench):
+    # The bench holds the drive at +150 V (saturated), stops the strain stream past the watchdog time, and
+    # resumes it: before, during and after the trip, consecutive commands differ by at most 20 V (slew x T).
+    # (It used to step 150 V -> 0 V at the trip and then ramp from 0: 150 then 20, a 130 V step.)
+    timeout = 0.3
+    b = bench(**{"law": "linear_velocity", "linear_velocity.gain_per_s": 500.0, "transfer_time_s": 0.0,
+                 "safety.watchdog_timeout_s": timeout, "safety.voltage_limit_v": 150.0,
+                 "safety.slew_limit_v_per_s": 4.0e4})
+    # A falling strain makes the velocity estimate negative: -G u' / K is a large positive command.
+    ramp = [-2.0 * k for k in range(60)]
+    volts = [b.send(k, x) for k, x in enumerate(ramp)]
+    assert volts[-1] == 150.0
+    b.spin_until(lambda: b.extra_commands and b.extra_commands[-1][2] == 0.0, timeout_s=10.0)  # the stall
+    down = [v for _, _, v in b.extra_commands]
+    assert down == [130.0, 110.0, 90.0, 70.0, 50.0, 30.0, 10.0, 0.0]  # one slew step per sample period
+    after = [b.send(k, x) for k, x in enumerate([-120.0 - 2.0 * j for j in range(20)], start=60)]
+    assert after[:6] == [20.0, 40.0, 60.0, 80.0, 100.0, 120.0]  # back up from 0 V at the slew limit
+    _assert_slew(b.sequence, 20.0)
+    assert b.node.core.safety.watchdog_trips == 1
+
+
+def test_foreign_off_grid_stale_and_far_future_samples_are_dropped_counted_and_never_freeze_the_loop(bench):
+    timeout = 0.3
+    b = bench(**{"law": "linear_velocity", "safety.watchdog_timeout_s": timeout})
+    for k in range(5):
+        b.send(k, 1.0 + k)
+    node = b.node
+    rogue = [b.sample(5, 9.0, session="another-rig"),        # another graph's plant
+             b.sample(0, 9.0, stamp_ns=5 * PERIOD_NS + 7),   # off the sample grid
+             b.sample(2, 9.0),                               # stale
+             b.sample(0, 9.0, stamp_ns=10**18)]              # far in the future (about 32 years)
+    for msg in rogue:
+        b.strain.publish(msg)
+    answers = b.answers
+    assert b.send(5, 6.0) == b.commands[5 * PERIOD_NS]  # the real next sample is answered, as the next one
+    b.spin_until(lambda: sum(node.counters[k] for k in ("foreign_samples", "bad_samples", "stale_samples",
+                                                         "unexpected_samples")) == 4)
+    assert [node.counters[k] for k in ("foreign_samples", "bad_samples", "stale_samples", "unexpected_samples")] == [
+        1, 1, 1, 1]
+    assert b.answers == answers + 1 and node.core.samples == 6  # none of them was answered or stepped the law
+    b.spin_until(lambda: any(_value(d, "unexpected_samples") == "1" and d.status[0].level != DiagnosticStatus.OK
+                             for d in b.diagnostics), 5.0)  # (WARN; ERROR once the watchdog trips meanwhile)
+    # A sample from the near future within the watchdog time is taken as the next one (a gap); the real
+    # samples after it are then stale, the watchdog trips and the next real sample starts a new sequence.
+    b.send(6, 6.5)
+    b.strain.publish(b.sample(300, 7.0))
+    b.spin_until(lambda: 300 * PERIOD_NS in b.commands)
+    stale, trips = node.counters["stale_samples"], node.core.safety.watchdog_trips
+    b.strain.publish(b.sample(7, 7.0))
+    b.spin_until(lambda: node.counters["stale_samples"] == stale + 1)
+    b.spin_until(lambda: node.core.safety.watchdog_trips == trips + 1, timeout_s=10.0)
+    samples = node.core.samples
+    assert b.send(8, 7.0) is not None and node.core.samples == samples + 1
 def _value(diagnostics, key):
     values = {kv.key: kv.value for kv in diagnostics.status[0].values}
     return values.get(key)

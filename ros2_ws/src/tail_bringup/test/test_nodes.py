@@ -159,21 +159,28 @@ def test_process_graph_is_bit_identical_to_the_ros_free_simulation(program_file,
     assert np.array_equal(record.strain_ue, ref.strain_ue)
 
 
-def test_killed_and_missing_controllers_time_out_are_counted_and_hold_the_last_command(program_file, ros_domain,
-                                                                                       ros_env):
+def test_killed_and_missing_controllers_time_out_their_tail_ramps_to_zero_and_the_run_is_invalid(program_file, ros_domain,
+                                                                                                ros_env):
     plant = {"duration_s": 1.0, "command_timeout_s": 0.3, "resend_period_s": 0.05, "startup_timeout_s": 5.0}
-    responder = subprocess.Popen([sys.executable, str(HELPERS / "constant_controller.py"), "right", "2.0"],
+    responder = subprocess.Popen([sys.executable, str(HELPERS / "constant_controller.py"), "right", "150.0"],
                                  env=ros_env, start_new_session=True)
     try:
         with InProcessGraph(GraphSpec.from_parameters(plant, {"program_file": str(program_file)},
                                                       {"right": None, "left": None}), domain_id=ros_domain) as g:
+            applied = []  # (sample, voltages the plant applied over it)
+            advance = g.plant.rig.advance
+            g.plant.rig.advance = lambda v: (applied.append((g.plant.rig.k, v)), advance(v))[1]
             assert g.spin_until(lambda: g.plant.rig.k >= 300, timeout_s=30)
-            # The left controller never existed: counted once at start-up, then no longer waited for.
+            # The left controller never existed: counted once at start-up, then no longer waited for; the run
+            # is not the deterministic one (a wall-clock fallback decided it) and says so.
             assert g.plant.counters["command_timeouts_left"] == 1
             assert g.plant.counters["command_timeouts_right"] == 0
-            assert g.plant._voltage[0] == 2.0
+            assert "started without the left controller" in g.plant.invalid_reason
+            # The constant 150 V reaches the actuator at the hardware slew limit (50 V per sample).
+            assert [v[0] for _, v in applied[:4]] == [50.0, 100.0, 150.0, 150.0]
             responder.kill()  # SIGKILL the right controller mid-run
             responder.wait()
+            killed_at = g.plant.rig.k
             t0 = time.monotonic()
             assert g.spin_until(lambda: g.plant.done, timeout_s=30)
             # One 0.3 s timeout, then free running. Waiting a timeout at every remaining sample would take
@@ -181,8 +188,14 @@ def test_killed_and_missing_controllers_time_out_are_counted_and_hold_the_last_c
             assert time.monotonic() - t0 < 20.0
             assert g.plant.counters["command_timeouts_right"] == 1
             assert g.plant.counters["resends"] >= 1
-            assert g.plant._voltage == [2.0, 0.0]  # the killed controller's last command is held
-            assert g.plant.rig.k == 2000
+            # The killed controller's tail goes to 0 V at the slew limit (never held, never a step) at the
+            # first sample after the timeout, and stays there; the right tail never left the limits.
+            right = [v[0] for _, v in applied]
+            after = right[killed_at:]
+            first = next(i for i, v in enumerate(after) if v != 150.0)
+            assert after[first:first + 4] == [100.0, 50.0, 0.0, 0.0] and set(after[first + 2:]) == {0.0}
+            assert max(abs(a - b) for a, b in zip([0.0] + right, right)) == 50.0
+            assert g.plant.limiter.voltage_v == [0.0, 0.0] and g.plant.rig.k == 2000
     finally:
         if responder.poll() is None:
             responder.kill()
@@ -236,7 +249,8 @@ def test_generator_holds_the_program_until_its_segment_subscribers_are_matched(p
     try:
         generator = ExcitationGeneratorNode(context=context, parameter_overrides=[
             rclpy.parameter.Parameter("program_file", value=str(program_file)),
-            rclpy.parameter.Parameter("min_segment_subscribers", value=2)])
+            rclpy.parameter.Parameter("min_segment_subscribers", value=2),
+            rclpy.parameter.Parameter("session_id", value="hold-test")])
         first = Node("first_listener", context=context)
         first.create_subscription(String, SEGMENTS_TOPIC, got["first"].append, LATCHED_QOS)
         nodes += [generator, first]

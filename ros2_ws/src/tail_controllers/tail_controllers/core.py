@@ -48,6 +48,7 @@ from .laws import ControlledTail, LawInput, make_law
 from .power import PowerMeter
 from .safety import ActuatorSafety
 from .settings import (
+    VELOCITY_METHODS,
     ControllerSettings,
     ControllerSetup,
     default_settings,
@@ -122,13 +123,23 @@ class TailControllerCore:
         built (a neural weight file is read and checked; for the running law,
         a probe of the same law checks the new gains), and so are a changed
         velocity estimator and tracker (their corners against the Nyquist
-        frequency, the observer's bandwidth). A node calls this when a
+        frequency, the observer's bandwidth). Changed values of an estimator
+        or a law that is not running are probed too (the other velocity
+        method, the neural settings), so that a value the controller could
+        never run with is refused when it is set, not when it is used. A node calls this when a
         parameter change is proposed and :meth:`apply` once it is accepted.
         """
         law = make_law(settings.law, self.model, settings)  # (for the running law: a probe, discarded)
         changes_law = settings.law != self.settings.law
-        estimator = (make_velocity_estimator(settings.velocity, self.sampling, self.setup.actuator_gain_ue_per_s2_v)
-                     if settings.velocity != self.settings.velocity else None)
+        if settings.neural != self.settings.neural and settings.law != "neural":
+            make_law("neural", self.model, settings)  # a probe: a weight file the law could never run with
+        estimator = None
+        if settings.velocity != self.settings.velocity:
+            gain = self.setup.actuator_gain_ue_per_s2_v
+            estimator = make_velocity_estimator(settings.velocity, self.sampling, gain)
+            for method in VELOCITY_METHODS:  # a probe: the other method's values must be usable at this rate too
+                if method != settings.velocity.method:
+                    make_velocity_estimator(dataclasses.replace(settings.velocity, method=method), self.sampling, gain)
         tracker = (ZeroCrossingTracker(settings.tracker, self.sample_rate_hz)
                    if settings.tracker != self.settings.tracker else None)
         return Reconfiguration(settings, law if changes_law else None, estimator, tracker)

@@ -3,6 +3,8 @@
 The live counterpart of the bag reader: it subscribes to both tails' strain
 and command topics and the base accelerometer, drops repeats of a stamp (the
 plant re-sends unanswered samples) and returns time-aligned numpy arrays.
+With ``session_id`` it keeps only the messages of that rig session (another
+graph on the domain publishes on the same topics).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from sensor_msgs.msg import JointState
 
 from ..parameters import TAILS
 from ..run_record import RunRecord
+from ..session import frame_session
 from ..topics import BASE_ACCEL_TOPIC, command_topic, strain_topic
 from .qos import LOCKSTEP_QOS
 from .stamps import ns_from_stamp
@@ -24,8 +27,9 @@ __all__ = ["SampleCollector"]
 class SampleCollector(Node):
     """Collects the rig's samples; see the module docstring."""
 
-    def __init__(self, node_name: str = "sample_collector", **kwargs):
+    def __init__(self, node_name: str = "sample_collector", session_id: str | None = None, **kwargs):
         super().__init__(node_name, **kwargs)
+        self.session_id = session_id
         self._strain = {t: {} for t in TAILS}
         self._command = {t: {} for t in TAILS}
         self._accel: dict[int, float] = {}
@@ -36,16 +40,25 @@ class SampleCollector(Node):
         self.create_subscription(AccelStamped, BASE_ACCEL_TOPIC, self._on_accel, LOCKSTEP_QOS)
         self.latest_ns = -1
 
+    def _foreign(self, msg) -> bool:
+        return self.session_id is not None and frame_session(msg.header.frame_id) != self.session_id
+
     def _on_strain(self, tail: str, msg: JointState) -> None:
+        if self._foreign(msg):
+            return
         stamp = ns_from_stamp(msg.header.stamp)
         self._strain[tail].setdefault(stamp, (msg.position[0], msg.effort[0]))
         if stamp > self.latest_ns:
             self.latest_ns = stamp
 
     def _on_command(self, tail: str, msg: JointState) -> None:
+        if self._foreign(msg):
+            return
         self._command[tail].setdefault(ns_from_stamp(msg.header.stamp), msg.effort[0])
 
     def _on_accel(self, msg: AccelStamped) -> None:
+        if self._foreign(msg):
+            return
         self._accel.setdefault(ns_from_stamp(msg.header.stamp), msg.accel.linear.z)
 
     def clear(self) -> None:
