@@ -452,8 +452,9 @@ class BagRecorderNode(Node):
                 try:
                     self.close()
                 except BagError:
-                    if self.write_error is None:  # (a write failure was reported already)
+                    if self.writer.error is None:  # (a write failure: reported by _check_writer or the run)
                         raise
+                    self._check_writer()
         finally:
             super().destroy_node()
 

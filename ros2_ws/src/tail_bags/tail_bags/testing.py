@@ -180,3 +180,12 @@ def string_bytes(text: str) -> bytes:
 def clock_bytes(t_ns: int) -> bytes:
     """A serialized rosgraph_msgs/Clock."""
     return cdr("rosgraph_msgs/msg/Clock", clock=header(t_ns).stamp)
+
+
+def accel_bytes(t_ns: int, accel_z_m_s2: float, frame: str = "shaker_head") -> bytes:
+    """A serialized geometry_msgs/AccelStamped like the rig's base accelerometer."""
+    store = typestore()
+    vector = store.types["geometry_msgs/msg/Vector3"]
+    accel = store.types["geometry_msgs/msg/Accel"](linear=vector(x=0.0, y=0.0, z=accel_z_m_s2),
+                                                   angular=vector(x=0.0, y=0.0, z=0.0))
+    return cdr("geometry_msgs/msg/AccelStamped", header=header(t_ns, frame), accel=accel)

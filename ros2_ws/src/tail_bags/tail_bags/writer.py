@@ -192,11 +192,12 @@ class BagWriter:
     custom_data : initial ``custom_data`` entries (string values)
     ros_distro : ``ros_distro`` written to metadata.yaml
     fsync : fsync closed segments and metadata (survives power loss, not only a crash)
+    clock : monotonic seconds the wall-clock split reads (injectable: tests control it; default ``time.monotonic``)
     """
 
     def __init__(self, path: str | os.PathLike, *, timestamps: str = "header", segment_duration_s: float = 1.0,
                  queue_capacity: int = 1_000_000, custom_data: Mapping[str, str] | None = None,
-                 ros_distro: str = "jazzy", fsync: bool = True):
+                 ros_distro: str = "jazzy", fsync: bool = True, clock=time.monotonic):
         self.path = pathlib.Path(path)
         if timestamps not in TIMESTAMP_MODES:
             raise BagError(f"timestamps = {timestamps!r}; accepted: {', '.join(TIMESTAMP_MODES)}")
@@ -217,6 +218,7 @@ class BagWriter:
         self.queue_capacity = int(queue_capacity)
         self.ros_distro = ros_distro
         self._fsync = fsync
+        self._clock = clock
         self._queue: collections.deque = collections.deque()
         self._topics: dict[int, _Topic] = {}
         self._topic_ids: dict[str, int] = {}
@@ -410,7 +412,7 @@ class BagWriter:
 
     def _split_by_wall_clock(self) -> None:
         seg = self._segment
-        if seg is not None and time.monotonic() - seg.opened_wall >= self.segment_duration_s:
+        if seg is not None and self._clock() - seg.opened_wall >= self.segment_duration_s:
             self._close_segment()
 
     def _open_segment(self, first_ns: int) -> _Segment:
@@ -420,7 +422,7 @@ class BagWriter:
         staging = self.path / OPEN_DIR / stem
         writer = Writer(staging, version=ROSBAG2_VERSION, storage_plugin=StoragePlugin.MCAP)
         writer.open()
-        self._segment = _Segment(index, staging, writer, time.monotonic(), first_ns)
+        self._segment = _Segment(index, staging, writer, self._clock(), first_ns)
         return self._segment
 
     def _close_segment(self) -> None:

@@ -12,8 +12,9 @@ import yaml
 from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader
 
+from tail_bags.metadata import EXPERIMENT_KEY, encode_metadata, experiment_metadata
 from tail_bags.reader import bag_info, decode_joint_states, iter_messages
-from tail_bags.testing import clock_bytes, jazzy_metadata_problems, joint_state_bytes, string_bytes
+from tail_bags.testing import accel_bytes, clock_bytes, jazzy_metadata_problems, joint_state_bytes, string_bytes
 from tail_bags.writer import OPEN_DIR, BagWriter
 from tail_common.errors import BagError
 
@@ -60,7 +61,9 @@ def _per_topic(stream):
 
 def test_round_trip_keeps_every_message_its_bytes_header_timestamps_and_order_across_segments(tmp_path):
     stream = _stream(3000)  # 1.5 s of rig time in 0.25 s segments
-    stats = _write(tmp_path / "bag", stream, segment_duration_s=0.25)
+    # A wall clock that stands still: segments split by bag time only (exactly 6), however slow the disk is
+    # (a loaded machine's slow fsyncs once made 7: test_a_slow_disk_... below covers the wall-clock split).
+    stats = _write(tmp_path / "bag", stream, segment_duration_s=0.25, clock=lambda: 0.0)
     assert (stats.received, stats.dropped, stats.written) == (len(stream), 0, len(stream))
     assert stats.segments == 6
     expected = _per_topic(stream)
@@ -188,3 +191,155 @@ def test_a_killed_writer_leaves_complete_closed_segments_and_loses_at_most_the_o
     assert position.tolist() == [float(k) for k in range(len(messages))]
     # At most the open segment is lost: 0.25 s of bag time is 500 samples (plus the few still queued).
     assert 3001 - len(messages) <= 500 + 20
+
+
+def test_a_slow_disk_splits_segments_by_wall_time_and_loses_reorders_or_changes_nothing(tmp_path, monkeypatch):
+    # Every message takes 1 ms of (explicit) wall time to write: a 0.25 s segment of bag time stays open
+    # about 1 s of wall time, so the wall-clock split closes it after 0.25 s -- more, shorter segments --
+    # and every message still arrives once, in order, with its bytes (the split bounds a crash's loss).
+    import rosbags.rosbag2
+
+    clock = [0.0]
+    original = rosbags.rosbag2.Writer.write
+
+    def slow_write(self, *args, **kwargs):
+        clock[0] += 0.001
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(rosbags.rosbag2.Writer, "write", slow_write)
+    stream = _stream(3000)
+    stats = _write(tmp_path / "bag", stream, segment_duration_s=0.25, clock=lambda: clock[0])
+    assert (stats.received, stats.dropped, stats.written) == (len(stream), 0, len(stream))
+    assert stats.segments > 6 * 3  # split by wall time (about 4 per 0.25 s of bag time), not only by bag time
+    info = bag_info(tmp_path / "bag")
+    assert info.complete and not info.corrupt_files
+    merged = list(iter_messages(info))
+    assert _per_topic([(topic, None, data, t) for topic, t, data in merged]) == _per_topic(stream)
+    meta = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert all(f["duration"]["nanoseconds"] < 250_000_000 for f in meta["files"])
+
+
+FULL_DISK_WRITER = """
+import resource, signal, sys, time
+from tail_bags.testing import joint_state_bytes
+from tail_bags.writer import BagWriter
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)          # a write beyond the limit fails (EFBIG), as on a full disk
+resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))  # (per file: one segment)
+writer = BagWriter(sys.argv[1], segment_duration_s=0.25, clock=lambda: 0.0)
+tid = writer.add_topic("/right_tail/strain", "sensor_msgs/msg/JointState")
+for segment in range(20):                               # 0.25 s of rig time (500 samples) at a time
+    frame = "x" * (300 if segment >= 2 else 0)          # from the third segment on, too much for the disk
+    accepted = [writer.put(tid, joint_state_bytes("right", k * 500000, float(k), 0.0, frame))
+                for k in range(500 * segment, 500 * (segment + 1))]
+    deadline = time.monotonic() + 30
+    while writer.error is None and (writer.queue_depth or writer.closing) and time.monotonic() < deadline:
+        time.sleep(0.001)
+    if writer.error is not None:
+        print(segment, sum(accepted), writer.put(tid, b"x" * 100), writer.stats().segments, flush=True)
+        break
+try:
+    writer.close()
+except Exception as err:
+    print(type(err).__name__, err)
+"""
+
+
+def test_a_full_disk_is_reported_within_one_segment_and_nothing_more_is_accepted(tmp_path):
+    # A file-size limit of 100 kB per file: a 0.25 s segment is about 60 kB, the third one's larger messages
+    # make it about 200 kB, so it cannot be written.
+    # The failure is known to the writer by the end of the segment whose data did not fit (the recorder
+    # reports it at once: test_bag_recorder.py), every later message is refused and counted, the segments
+    # closed before it read back complete, and close() says what happened in one line.
+    proc = subprocess.run([sys.executable, "-c", FULL_DISK_WRITER, str(tmp_path / "bag")], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    report, closing = proc.stdout.splitlines()
+    segment, accepted, later, closed = report.split()
+    closed_ok = int(closed)
+    # A segment is closed (written out) when the first message past its end arrives: the failure of segment
+    # 2 is known within the next segment (3), before any further one was handed over; from then on nothing
+    # is accepted.
+    assert closed_ok == 2 and int(segment) == closed_ok + 1 and int(accepted) == 500 and later == "False"
+    assert closing.startswith("BagError") and "writing failed" in closing and "File too large" in closing
+    info = bag_info(tmp_path / "bag")
+    assert not info.complete and len(info.files) == closed_ok and not info.corrupt_files
+    stamps, _, _ = decode_joint_states([data for _, _, data in iter_messages(info)])
+    assert stamps.tolist() == [k * 500000 for k in range(500 * closed_ok)]
+
+
+def test_a_damaged_segment_is_reported_corrupt_and_its_samples_as_a_gap(tmp_path):
+    # 5 kB zeroed inside one closed segment: rosbags and the mcap package read it as a shorter file without
+    # a word; the writer's CRC-32 makes the bag not complete and names the file, and the reader's sample
+    # index check gives the missing time range.
+    from tail_bags.reader import read_bag
+
+    bag = tmp_path / "bag"
+    metadata = experiment_metadata(wall_clock_start_ns=0, nodes={}, rig_description={"sample_rate_hz": 2000.0},
+                                   packages={}, revision=None)
+    writer = BagWriter(bag, segment_duration_s=0.25, clock=lambda: 0.0,
+                       custom_data={EXPERIMENT_KEY: encode_metadata(metadata)})
+    topics = {"/right_tail/strain": "sensor_msgs/msg/JointState", "/left_tail/strain": "sensor_msgs/msg/JointState",
+              "/base/accel": "geometry_msgs/msg/AccelStamped"}
+    ids = {t: writer.add_topic(t, m) for t, m in topics.items()}
+    for k in range(4000):
+        t = k * PERIOD_NS
+        writer.put(ids["/right_tail/strain"], joint_state_bytes("right", t, 0.1 * k, 0.0))
+        writer.put(ids["/left_tail/strain"], joint_state_bytes("left", t, -0.1 * k, 0.0))
+        writer.put(ids["/base/accel"], accel_bytes(t, 1.0))
+    writer.close()
+    assert bag_info(bag).complete and read_bag(bag).complete and len(read_bag(bag).t_ns) == 4000
+    damaged = bag / "bag_3.mcap"
+    data = bytearray(damaged.read_bytes())
+    data[len(data) // 3: len(data) // 3 + 5000] = bytes(5000)
+    damaged.write_bytes(bytes(data))
+    info = bag_info(bag)
+    assert not info.complete and [(f.name, why.split(" (")[0]) for f, why in info.corrupt_files] == [
+        ("bag_3.mcap", "CRC-32 mismatch")]
+    record = read_bag(bag)
+    assert not record.complete and len(record.gaps) == 1
+    first, last = record.gaps[0]
+    assert 0.75e9 <= first <= last < 1.0e9  # inside segment 3 (0.75-1.0 s), the missing range named
+    missing = (last - first) // PERIOD_NS + 1
+    assert missing == 4000 - len(record.t_ns)
+
+
+SLOW_CLOSING_WRITER = """
+import sys, time
+import rosbags.rosbag2
+from tail_bags.testing import joint_state_bytes
+from tail_bags.writer import BagWriter
+original, closes = rosbags.rosbag2.Writer.close, []
+def slow_close(self):
+    closes.append(1)
+    if len(closes) == 4:                                  # the fourth segment's close hangs on a slow disk
+        print("closing", flush=True)
+        time.sleep(60)
+    return original(self)
+rosbags.rosbag2.Writer.close = slow_close
+writer = BagWriter(sys.argv[1], segment_duration_s=0.25, clock=lambda: 0.0)
+tid = writer.add_topic("/right_tail/strain", "sensor_msgs/msg/JointState")
+for k in range(3000):
+    writer.put(tid, joint_state_bytes("right", k * 500000, float(k), 0.0))
+time.sleep(60)
+"""
+
+
+def test_a_sigkill_during_a_slow_segment_close_loses_that_segment_and_the_queue_only(tmp_path):
+    # The writer is killed while the fourth segment's close hangs (a slow disk): the three segments closed
+    # before are listed and intact, an unbroken prefix of what was put; the one being closed and whatever
+    # was still queued are lost -- what the README's crash section says, whatever the machine's load.
+    proc = subprocess.Popen([sys.executable, "-c", SLOW_CLOSING_WRITER, str(tmp_path / "bag")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "closing"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    info = bag_info(tmp_path / "bag")
+    assert not info.complete and info.recording["state"] == "recording" and not info.corrupt_files
+    assert [f.name for f in info.files] == ["bag_0.mcap", "bag_1.mcap", "bag_2.mcap"]
+    stamps, position, _ = decode_joint_states([data for _, _, data in iter_messages(info)])
+    assert stamps.tolist() == [k * 500000 for k in range(1500)] and position.tolist() == [float(k) for k in range(1500)]

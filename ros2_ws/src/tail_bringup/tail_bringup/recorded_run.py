@@ -198,8 +198,9 @@ def _run_in_process(graph: GraphSpec, recording: Recording, *, domain_id, stop, 
         while not graph.plant.done:
             graph.spin_once()
             if rec.writer.error is not None:
-                raise BagError(f"the recorder cannot write {recording.bag_path}: {rec.writer.error}; the run was "
-                               "stopped (free space, then rerun)")
+                raise BagError(f"the recorder cannot write {recording.bag_path} (rig time "
+                               f"{graph.plant.rig.t_s:.3f} s): {rec.writer.error}; the run was stopped (free space, "
+                               "then rerun)")
             tick(graph.plant.rig.t_s)
             if stop is not None and stop(collector):
                 stopped = True

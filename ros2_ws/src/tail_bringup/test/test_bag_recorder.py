@@ -6,6 +6,7 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import time
 
 import numpy as np
@@ -262,11 +263,12 @@ def test_a_clean_stop_loses_nothing_published_before_it(how, program_file, ros_d
 
 def test_sigkill_halfway_leaves_complete_closed_segments_and_loses_at_most_the_open_one(program_file, ros_domain,
                                                                                         ros_env, tmp_path):
-    """What a SIGKILL of the recorder loses is the bag's open segment only.
+    """What a SIGKILL of the recorder loses is the bag's open segment only -- here, nothing.
 
-    The rig is held still before the kill until the recorder says it has taken and handed to the bag
-    everything published (on a loaded machine a recorder in another process lags, and what it has not
-    taken yet is lost with it); tail_bags's test_bag_writer.py counts the open segment's loss exactly.
+    The rig is held still before the kill until the recorder says it has taken everything published, the
+    wall-clock split has closed its open segment (the rig stands still) and no segment is being closed: a
+    state the kill cannot race with (a segment close under way, which a slow disk makes long, would also be
+    lost: test_bag_writer.py's slow-close and killed-writer tests count those losses exactly).
     """
     bag = tmp_path / "bag"
     segment_s = 0.25
@@ -281,7 +283,8 @@ def test_sigkill_halfway_leaves_complete_closed_segments_and_loses_at_most_the_o
                 status = recorder.status()
                 # (The in-process capture may still have the last command to take: at least as many.)
                 if (all(status["topics"].get(t, 0) >= n for t, n in published.items())
-                        and status["queue_depth"] == 0 and not status["closing_segment"]):
+                        and status["queue_depth"] == 0 and not status["closing_segment"]
+                        and status["open_segment_messages"] == 0):
                     break
                 assert time.monotonic() < deadline, status
             recorder.proc.send_signal(signal.SIGKILL)
@@ -289,17 +292,13 @@ def test_sigkill_halfway_leaves_complete_closed_segments_and_loses_at_most_the_o
             _finish(g)  # the rig does not care
             assert g.plant.rig.k == 2800
     info = bag_info(bag)
-    assert not info.complete and info.recording["state"] == "recording"
+    assert not info.complete and info.recording["state"] == "recording" and not info.corrupt_files
     assert len(info.files) >= 3 and len(info.partial_files) <= 1
     last_ns = _prefix_of_capture(bag, capture)  # the closed segments read back complete
     recorded = _bag_per_topic(bag)
     lost = sum(n - len(recorded.get(t, [])) for t, n in published.items())  # of what was out at the kill
-    assert lost <= status["open_segment_messages"]  # at most the open segment...
-    assert status["open_segment_messages"] <= 2 * segment_s * 2000 * 6  # ...which is about one segment
-    assert killed_at_ns - last_ns <= 2 * segment_s * 1e9
+    assert lost <= 0 and last_ns >= killed_at_ns - 500_000  # everything published (2 kHz) was in closed segments
     assert jazzy_metadata_problems(bag) == []
-    # Per topic the closed segments end apart by the recorder's lag between topics at the splits.
-    assert read_bag(bag).t_ns[-1] >= last_ns - 2 * segment_s * 1e9
 
 
 def test_an_existing_output_path_or_bad_parameter_is_refused_with_one_line_and_nothing_overwritten(ros_env, tmp_path):
@@ -313,3 +312,31 @@ def test_an_existing_output_path_or_bad_parameter_is_refused_with_one_line_and_n
         assert proc.returncode == 2, out
         assert len(errors) == 1 and needle in errors[0]
     assert os.listdir(tmp_path / "bag") == ["keep.txt"] and not (tmp_path / "other").exists()
+
+
+FULL_DISK_RUN = """
+import resource, signal, sys
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)          # a write beyond the limit fails (EFBIG), as on a full disk
+resource.setrlimit(resource.RLIMIT_FSIZE, (200_000, 200_000))
+from tail_bringup.graph_spec import GraphSpec
+from tail_bringup.recorded_run import Recording, record_run
+from tail_common.errors import BagError
+spec = GraphSpec.from_parameters({}, {"amplitude_g": 1.0, "frequency_hz": 18.0}, {"right": {}, "left": {}})
+try:
+    record_run(spec, Recording(sys.argv[1], 20.0, recorder={"segment_duration_s": 0.5}), domain_id=int(sys.argv[2]))
+except BagError as err:
+    print(err)
+"""
+
+
+def test_a_write_failure_stops_the_recorded_run_at_once_with_one_line(tmp_path, ros_domain, ros_env):
+    # The bag's segment files may not exceed 200 kB (a 0.5 s segment of the rig is about 300 kB): the first
+    # segment cannot be written. The run of 20 s stops at once with one line naming the bag, the rig time
+    # and the cause -- not 20 s later at the stop (the first probe: ENOSPC after 1.5 s, silence for 85 s).
+    proc = subprocess.run([sys.executable, "-c", FULL_DISK_RUN, str(tmp_path / "bag"), str(ros_domain)],
+                          capture_output=True, text=True, timeout=300, env=ros_env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    (line,) = [line for line in proc.stdout.splitlines() if line.startswith("the recorder")]
+    assert line.startswith(f"the recorder cannot write {tmp_path / 'bag'} (rig time ") and "File too large" in line
+    rig_time_s = float(line.split("(rig time ")[1].split(" s)")[0])
+    assert rig_time_s < 10.0  # stopped long before the run's 20 s

@@ -233,8 +233,8 @@ _REFUSED_AT_SET_TIME = [
 
 @pytest.mark.parametrize("law, rate_hz, change, reason", _REFUSED_AT_SET_TIME,
                          ids=[next(iter(c[2])) + "=" + str(next(iter(c[2].values()))) for c in _REFUSED_AT_SET_TIME])
-def test_a_change_the_law_cannot_run_with_is_refused_at_set_time_and_the_running_law_stays(bench, law, rate_hz,
-                                                                                          change, reason):
+def test_a_change_the_law_cannot_run_with_is_refused_at_set_time_and_the_running_law_stays(
+        bench, law, rate_hz, change, reason):
     import dataclasses
 
     from tail_common.resources import package_config_path
@@ -377,8 +377,8 @@ def test_foreign_off_grid_stale_and_far_future_samples_are_dropped_counted_and_n
         b.strain.publish(msg)
     answers = b.answers
     assert b.send(5, 6.0) == b.commands[5 * PERIOD_NS]  # the real next sample is answered, as the next one
-    b.spin_until(lambda: sum(node.counters[k] for k in ("foreign_samples", "bad_samples", "stale_samples",
-                                                         "unexpected_samples")) == 4)
+    dropped = ("foreign_samples", "bad_samples", "stale_samples", "unexpected_samples")
+    b.spin_until(lambda: sum(node.counters[k] for k in dropped) == 4)
     assert [node.counters[k] for k in ("foreign_samples", "bad_samples", "stale_samples", "unexpected_samples")] == [
         1, 1, 1, 1]
     assert b.answers == answers + 1 and node.core.samples == 6  # none of them was answered or stepped the law
@@ -395,6 +395,8 @@ def test_foreign_off_grid_stale_and_far_future_samples_are_dropped_counted_and_n
     b.spin_until(lambda: node.core.safety.watchdog_trips == trips + 1, timeout_s=10.0)
     samples = node.core.samples
     assert b.send(8, 7.0) is not None and node.core.samples == samples + 1
+
+
 def _value(diagnostics, key):
     values = {kv.key: kv.value for kv in diagnostics.status[0].values}
     return values.get(key)

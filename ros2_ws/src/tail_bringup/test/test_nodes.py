@@ -159,8 +159,8 @@ def test_process_graph_is_bit_identical_to_the_ros_free_simulation(program_file,
     assert np.array_equal(record.strain_ue, ref.strain_ue)
 
 
-def test_killed_and_missing_controllers_time_out_their_tail_ramps_to_zero_and_the_run_is_invalid(program_file, ros_domain,
-                                                                                                ros_env):
+def test_killed_and_missing_controllers_time_out_their_tail_ramps_to_zero_and_the_run_is_invalid(
+        program_file, ros_domain, ros_env):
     plant = {"duration_s": 1.0, "command_timeout_s": 0.3, "resend_period_s": 0.05, "startup_timeout_s": 5.0}
     responder = subprocess.Popen([sys.executable, str(HELPERS / "constant_controller.py"), "right", "150.0"],
                                  env=ros_env, start_new_session=True)
