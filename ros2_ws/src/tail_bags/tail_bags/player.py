@@ -36,7 +36,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from tail_common.config import param, validate
 from tail_common.errors import BagError
 from tail_common.ros.node_main import run_node
-from tail_common.ros.parameters import config_from_node, declare_config
+from tail_common.ros.parameters import config_from_node, declare_config, refuse_undeclared_overrides
 from tail_common.ros.stamps import stamp_from_ns
 
 from .qos import playback_qos
@@ -80,6 +80,7 @@ class BagPlayerNode(Node):
         super().__init__("bag_player", **kwargs)
         declare_config(self, "", PlayerSettings(), read_only=True)
         self.settings: PlayerSettings = config_from_node(self, "", PlayerSettings)
+        refuse_undeclared_overrides(self)
         s = self.settings
         if not s.bag:
             raise BagError("bag is empty; pass the bag directory (-p bag:=<dir>)")

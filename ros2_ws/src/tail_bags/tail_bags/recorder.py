@@ -198,6 +198,7 @@ class BagRecorderNode(Node):
         super().__init__("bag_recorder", **kwargs)
         declare_config(self, "", RecorderSettings(), read_only=True)
         self.settings: RecorderSettings = config_from_node(self, "", RecorderSettings)
+        refuse_undeclared_overrides(self)  # (before anything is created on disk)
         s = self.settings
         self._experiment = _load_experiment_file(s.experiment_file) if s.experiment_file else None
         self._program: Mapping | None = None
@@ -238,7 +239,6 @@ class BagRecorderNode(Node):
         self.write_error: str | None = None
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(0.1, self._check_writer, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        refuse_undeclared_overrides(self)
         self.get_logger().info(f"recording into {self.path} "
                                f"({'all topics' if s.all_topics else f'{len(s.topics)} topics'}, "
                                f"{s.segment_duration_s:g} s segments, {s.timestamps} timestamps)")

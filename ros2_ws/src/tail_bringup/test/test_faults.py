@@ -311,3 +311,56 @@ def test_a_controller_process_stalled_past_the_command_timeout_makes_the_lockste
             assert g.spin_until_plant_exits(executor, timeout_s=90) == 4
     text = (tmp_path / "plant_simulator.log").read_text()
     assert "left controller did not answer sample" in text and "the lockstep run is INVALID" in text
+
+
+def test_every_callback_takes_any_message_without_an_exception(ros_domain):
+    # Property-based (hypothesis): the plant's and a controller's topic callbacks, called directly with any
+    # content a message of their type can carry -- any text, stamps, frames, NaN/inf, empty or long arrays --
+    # never raise; what they cannot use they drop and count.
+    import rclpy
+    from hypothesis import HealthCheck, given, settings, strategies as st
+
+    from tail_controllers.controller_node import TailControllerNode
+    from tail_plant_sim.plant_node import PlantSimulatorNode
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    nodes = []
+    try:
+        plant = PlantSimulatorNode(context=context)
+        controller = TailControllerNode(context=context, namespace="/right_tail")
+        nodes += [plant, controller]
+        controller._on_rig_description(plant.description, None)
+        assert controller.core is not None
+        frames = st.sampled_from(["", "x", tag_frame("right_tail_gage", plant.session_id),
+                                  tag_frame("right_tail_pzt", plant.session_id), "a@b@c"]) | st.text(max_size=20)
+        floats = st.floats(allow_nan=True, allow_infinity=True)
+        joint_states = st.builds(
+            lambda sec, nsec, frame, position, effort: _joint_state(sec, nsec, frame, position, effort),
+            st.integers(-2**31, 2**31 - 1), st.integers(0, 999_999_999), frames,
+            st.lists(floats, max_size=3), st.lists(floats, max_size=3))
+        texts = st.text(max_size=200) | st.sampled_from(["", "{}", "[" * 5000, json.dumps({"schema": "x"})])
+
+        @settings(max_examples=150, deadline=None, suppress_health_check=list(HealthCheck))
+        @given(joint_states, texts, st.sampled_from(TAILS))
+        def check(msg, text, tail):
+            plant._on_command(tail, msg)
+            plant._on_segment(String(data=text))
+            controller._on_strain(msg)
+            controller._on_segment(String(data=text))
+
+        check()
+        assert plant.fault is None and controller.fatal_error is None
+        assert plant.counters["bad_segments"] > 0 and controller.counters["bad_segments"] > 0
+        assert plant.counters["foreign_commands"] + plant.counters["bad_commands"] > 0
+        assert controller.counters["foreign_samples"] > 0
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+def _joint_state(sec, nsec, frame, position, effort):
+    msg = JointState(name=["right_tail"], position=position, effort=effort)
+    msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id = sec, nsec, frame
+    return msg

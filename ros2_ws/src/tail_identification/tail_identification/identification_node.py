@@ -44,7 +44,8 @@ from tail_common.rig_description import RigDescription
 from tail_common.ros.collector import SampleCollector
 from tail_common.ros.description import subscribe_rig_description
 from tail_common.ros.node_main import run_node
-from tail_common.ros.parameters import config_from_node, declare_config
+from tail_common.files import check_output_file
+from tail_common.ros.parameters import config_from_node, declare_config, refuse_undeclared_overrides
 from tail_common.ros.qos import LATCHED_QOS
 from tail_common.segments import decode
 from tail_common.topics import (
@@ -84,6 +85,11 @@ class IdentificationNode(SampleCollector):
         super().__init__("identification", **kwargs)
         declare_config(self, "", IdentificationNodeSettings())
         self.settings = config_from_node(self, "", IdentificationNodeSettings)
+        refuse_undeclared_overrides(self)
+        # What identify() will need is checked now, in one line, not at the first identify call.
+        check_output_file(self.settings.output_file, "output_file")
+        if self.settings.base_file:
+            load_plant_parameters(self.settings.base_file)
         self.runs: dict[str, IdentificationRun] = {}
         self.result: dict | None = None
         self._segments: dict = {}

@@ -10,6 +10,7 @@ import time
 
 from tail_common.errors import ConfigError
 from tail_common.files import check_output_dir
+from tail_controllers.neural_weights import save_weights
 from tail_common.parameters import TAILS, load_plant_parameters
 
 from ..neural_training.data import records_from_run
@@ -21,7 +22,6 @@ from ..neural_training.train_neurocontroller import (
     TRAINING_PLUCKS,
     EmulatorSettings,
     decay_runs,
-    save_weights,
     train_tail,
     training_rig,
     training_runs,

@@ -23,6 +23,7 @@ import argparse
 import sys
 
 from tail_common.errors import ConfigError
+from tail_common.files import check_output_file
 from tail_common.parameters import load_plant_parameters
 
 from ..pipeline import METHODS, format_report, identify_bags, reproduce_response, write_parameter_file
@@ -48,6 +49,7 @@ def main(argv=None) -> None:
     """Entry point of ``ros2 run tail_identification identify_parameters``."""
     args = _parse(sys.argv[1:] if argv is None else argv)
     try:
+        check_output_file(args.output, "--output")  # (before the identification, which takes a while)
         base = load_plant_parameters(args.base) if args.base else None
         ident, runs = identify_bags(args.bags, args.method, base)
         true = runs[0].true_parameters
