@@ -68,14 +68,17 @@ def reference() -> str:
         "strain (ue), `effort[0]` measured excitation force on the tail (ue/s^2); stamp = sample time t_k |",
         "| pub | `/base/accel` | `geometry_msgs/AccelStamped` | `accel.linear.z` base acceleration (m/s^2) |",
         "| pub | `/rig/description` | `std_msgs/String` | JSON rig description (latched): session id, sample rate, "
-        "acquisition filter, strain full scale, clamped tail, shaker limit -- the rig's facts every node takes |",
+        "acquisition filter, strain full scale, clamped tail, hardware limits (PZT voltage and slew, base "
+        "acceleration) -- the rig's facts every node takes |",
         "| pub | `/clock` | `rosgraph_msgs/Clock` | rig time (every `clock_period_samples`, and whenever the plant "
         "waits for a segment) |",
         "| pub | `/diagnostics` | `diagnostic_msgs/DiagnosticArray` | state, steps/s, real-time factor, timeouts, "
-        "resends, late/stale commands, clipped samples, faults |",
+        "resends, late/stale/foreign/conflicting commands, clipped and slew-limited commands, applied voltages, "
+        "stalls, lockstep validity, faults |",
         "| sub | `/right_tail/command`, `/left_tail/command` | `sensor_msgs/JointState` | `effort[0]` PZT voltage (V); "
-        "stamp = the t_k it answers |",
+        "stamp = the t_k it answers; frame `<frame>@<session id>` |",
         "| sub | `/excitation/segments` | `std_msgs/String` | JSON excitation segments (transient local) |",
+        "| sub | `/rig/description` | `std_msgs/String` | other rigs on the domain (refuse to start / counted) |",
         "",
         _table("Node parameters:", _rows(PlantNodeSettings) + [
             "| `model_file` | `''` | - | path | plant parameter file loaded strictly; empty = the shipped "
@@ -95,7 +98,9 @@ def reference() -> str:
         "| pub | `/excitation/program` | `std_msgs/String` | JSON: the program it runs (latched; the bag's metadata) |",
         "| sub | `/clock` | `rosgraph_msgs/Clock` | rig time |",
         "",
-        _table("Parameters:", _rows(GeneratorSettings)),
+        _table("Parameters:", _rows(GeneratorSettings) + [
+            "| `session_id` | `''` | - | text | rig session the segments are for; empty = the session of the first "
+            "rig description |"]),
         "#### tail_controller (`tail_controllers`), one per tail in `/right_tail` or `/left_tail`",
         "",
         "| direction | topic | type | content |",
@@ -106,11 +111,11 @@ def reference() -> str:
         "| sub | `/excitation/segments` | `std_msgs/String` | program segments: `controller` events, excitation "
         "frequency (transient local) |",
         "| pub | `command` | `sensor_msgs/JointState` | `effort[0]` PZT voltage (V), stamped with the sample "
-        "it answers (the watchdog's 0 V: 1 ns after the last sample) |",
+        "it answers (the watchdog's ramp to 0 V: 1 ns after the last sample); frame `<frame>@<session id>` |",
         "| pub | `power` | `geometry_msgs/Vector3Stamped` | `x` P = V C dV/dt, `y` mean \\|P\\|, `z` peak \\|P\\| "
         "over `power.window_s` (W), stamped with the sample |",
         "| pub | `/diagnostics` | `diagnostic_msgs/DiagnosticArray` | law, saturation time, limit hits, invalid "
-        "samples, watchdog trips, power, events |",
+        "samples, dropped (foreign, stale, off-grid, far-future) samples, watchdog trips, stalls, power, events |",
         "| service | `enable` | `std_srvs/SetBool` | law output on/off, ramped over `transfer_time_s` (bumpless) |",
         "",
         _table("Run-time parameters (changeable while running and by program `controller` events; defaults of the "
@@ -121,6 +126,8 @@ def reference() -> str:
             "| `model_file` | `''` | - | path | plant parameter file the defaults come from; empty = the shipped one |",
             "| `sample_rate_hz` | `0.0` | Hz | >= 0 | rate the controller is started for; 0 = the rig's (from its "
             "description); any other rate than the rig's is refused |",
+            "| `session_id` | `''` | - | text | rig session this controller serves; empty = the session of the first "
+            "rig description received |",
         ] + _rows(ControllerSetup, "", default_setup("right", plant))),
     ] + _bag_nodes()
     return "\n".join(parts)

@@ -267,7 +267,7 @@ class TailControllerNode(Node):
             segment = decode(msg.data)
         except ConfigError as err:
             self.counters["bad_segments"] += 1
-            self.get_logger().error(f"rejected excitation segment: {err}")
+            self.get_logger().error(f"rejected excitation segment: {err}", throttle_duration_sec=5.0)
             return
         if segment.session_id != self.session_id:
             self.counters["foreign_segments"] += 1

@@ -91,13 +91,14 @@ def pzt_capacitance_f(length_m: float = 0.07, width_m: float = 0.035, thickness_
 class SafetySettings:
     """Actuator limits applied after every law (see :mod:`tail_controllers.safety`)."""
 
-    voltage_limit_v: float = param(200.0, description="PZT drive amplitude limit, +/-", unit="V", gt=0.0)
-    slew_limit_v_per_s: float = param(1.0e5, description="largest rate of change of the drive voltage",
-                                      unit="V/s", gt=0.0)
+    voltage_limit_v: float = param(200.0, description="PZT drive amplitude limit, +/- (at most the rig's "
+                                   "max_pzt_voltage_v)", unit="V", gt=0.0)
+    slew_limit_v_per_s: float = param(1.0e5, description="largest rate of change of the drive voltage (at most the "
+                                      "rig's max_pzt_slew_v_per_s)", unit="V/s", gt=0.0)
     max_strain_ue: float = param(2000.0, description="a sample beyond +/- this (or NaN/inf) is invalid: zero command",
                                  unit="ue", gt=0.0)
-    watchdog_timeout_s: float = param(1.0, description="wall time without strain after which the command is zero",
-                                      unit="s", gt=0.0)
+    watchdog_timeout_s: float = param(1.0, description="wall time without strain after which the command ramps to 0 V "
+                                      "at the slew limit", unit="s", gt=0.0)
 
     def __post_init__(self) -> None:
         validate(self)

@@ -103,8 +103,12 @@ class RigConfig:
 
 
 def new_session_id() -> str:
-    """A fresh session id (64 random bits, hex): names one run of the rig."""
-    return secrets.token_hex(8)
+    """A fresh session id (64 random bits, hex, after an ``s``): names one run of the rig.
+
+    The letter keeps the id text wherever it is passed as a ROS parameter (``-p session_id:=...``):
+    bare hex digits could read as an integer or a float (``12e4...``).
+    """
+    return "s" + secrets.token_hex(8)
 
 
 def describe(config: RigConfig, session_id: str, source: str = "plant_simulator",
