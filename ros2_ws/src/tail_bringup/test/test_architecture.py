@@ -79,8 +79,8 @@ def _reachable(start: str) -> set[str]:
 
 
 def test_the_graph_is_read_from_every_package():
-    assert set(PACKAGES) >= {"tail_common", "tail_model", "tail_excitation", "tail_plant_sim", "tail_controllers", "tail_studies",
-                             "tail_bags", "tail_identification", "tail_analysis", "tail_bringup"}
+    assert set(PACKAGES) >= {"tail_common", "tail_model", "tail_excitation", "tail_plant_sim", "tail_controllers",
+                             "tail_studies", "tail_bags", "tail_identification", "tail_analysis", "tail_bringup"}
     # The walker sees relative, absolute and lazy imports: known edges of each kind.
     assert "tail_controllers.laws.base" in GRAPH["tail_controllers.laws.neural"]  # relative
     assert "tail_plant_sim.plant_node" in GRAPH["tail_bringup.graph"]  # absolute
