@@ -34,7 +34,7 @@ def test_launch_file_and_process_graph_start_the_same_processes():
     from tail_bringup.graph import node_specs
     from tail_bringup.graph_spec import GraphSpec
 
-    specs = node_specs(GraphSpec.from_parameters({"duration_s": 1.0}, {"program_file": "p.yaml"},
+    specs = node_specs(GraphSpec.from_parameters({"duration_s": 1.0}, {"amplitude_g": 3.0, "duration_s": 1.0},
                                                  {"right": {"law": "zero"}, "left": None}))
     assert [(s.package, s.executable, s.namespace) for s in specs] == [
         ("tail_controllers", "tail_controller", "/right_tail"),

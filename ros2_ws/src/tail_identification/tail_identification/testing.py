@@ -16,6 +16,7 @@ segments -- and the experiment metadata: the rig description and the simulator's
 from __future__ import annotations
 
 import atexit
+import dataclasses
 import functools
 import pathlib
 import shutil
@@ -133,7 +134,7 @@ def plan_run(case: str, name: str) -> IdentificationRun:
     rig = experiment_rig(experiment)
     result = simulate(params, rig, experiment.program, experiment.duration_s)
     assert result.fault is None, (case, name, result.fault)
-    return IdentificationRun.from_record(name, result, experiment.program, describe(rig, f"simulated {name}"), params,
+    return IdentificationRun.from_record(name, result, experiment.program, describe(rig, f"simulated-{name}"), params,
                                          rig)
 
 
@@ -180,8 +181,9 @@ def write_run_bag(path, run: IdentificationRun, *, rig_overrides: dict | None = 
         streams.append((topic, _template(_accel_bytes(stamp_ns, _A)), G * np.asarray(run.base_accel_g), None))
     if SEGMENTS_TOPIC not in skip_topics:
         topic = writer.add_topic(SEGMENTS_TOPIC, "std_msgs/msg/String")
-        for seg in run.segments:
-            writer.put(topic, string_bytes(encode(seg)), int(seg.start_ns))
+        for seg in run.segments:  # (bound to the rig's session, as the generator binds them)
+            writer.put(topic, string_bytes(encode(dataclasses.replace(seg, session_id=run.rig.session_id))),
+                       int(seg.start_ns))
     for k in np.flatnonzero(keep):
         sec, nsec = divmod(int(t_ns[k]), 10**9)
         for topic, (template, at_stamp, at_first, at_second), first, second in streams:

@@ -379,7 +379,7 @@ def _identification_chunk(spec, points):
                 if result.fault is not None:
                     raise ConfigError(f"{experiment.name} escaped: {result.fault}")
                 runs.append(IdentificationRun.from_record(experiment.name, result, experiment.program,
-                                                          describe(rig, f"study {experiment.name}"), plant, rig))
+                                                          describe(rig, f"study-{experiment.name}"), plant, rig))
             report = report_rows(identify(runs, base=plant), plant)
         except ConfigError as err:
             status = str(err).splitlines()[0]
