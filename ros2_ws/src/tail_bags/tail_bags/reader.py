@@ -45,6 +45,7 @@ import numpy as np
 import yaml
 from rosbags.rosbag2 import Reader, ReaderError
 
+from tail_common.cdr import CdrError, accel_stamped_layout, joint_state_layout
 from tail_common.errors import BagError, ConfigError
 from tail_common.parameters import TAILS
 from tail_common.run_record import RunRecord
@@ -169,55 +170,6 @@ def iter_messages(bag: str | pathlib.Path | BagInfo, topics: Iterable[str] | Non
 
 
 # -- decoding CDR without deserializing every message ---------------------------------------------
-def _align(offset: int, size: int) -> int:
-    """CDR alignment, counted from the end of the 4-byte encapsulation header."""
-    return 4 + (offset - 4 + size - 1) // size * size
-
-
-def _joint_state_layout(data: bytes) -> tuple[str, dict, list]:
-    """Offsets of a JointState's stamp and first position/velocity/effort element, and its structure.
-
-    The structure is the byte ranges that fix the layout (string lengths and
-    contents, array lengths); padding and the bytes some middlewares leave
-    after the payload are not part of it.
-    """
-    e = "<" if data[1] == 1 else ">"
-    (n,) = struct.unpack_from(e + "I", data, 12)
-    structure = [(12, 16 + n)]
-    o = _align(16 + n, 4)
-    (count,) = struct.unpack_from(e + "I", data, o)
-    structure.append((o, o + 4))
-    o += 4
-    for _ in range(count):
-        o = _align(o, 4)
-        (n,) = struct.unpack_from(e + "I", data, o)
-        structure.append((o, o + 4 + n))
-        o += 4 + n
-    fields = {"sec": (4, "i4"), "nanosec": (8, "u4")}
-    for name in ("position", "velocity", "effort"):
-        o = _align(o, 4)
-        (count,) = struct.unpack_from(e + "I", data, o)
-        structure.append((o, o + 4))
-        o += 4
-        if count:
-            o = _align(o, 8)
-            fields[name] = (o, "f8")
-            o += 8 * count
-    if o > len(data):
-        raise struct.error(f"JointState of {len(data)} bytes is shorter than its fields ({o})")
-    return e, fields, structure
-
-
-def _accel_stamped_layout(data: bytes) -> tuple[str, dict, list]:
-    """Offsets of an AccelStamped's stamp and ``accel.linear.z``, and its structure (the frame id)."""
-    e = "<" if data[1] == 1 else ">"
-    (n,) = struct.unpack_from(e + "I", data, 12)
-    o = _align(16 + n, 8)
-    if o + 48 > len(data):
-        raise struct.error(f"AccelStamped of {len(data)} bytes is shorter than its fields ({o + 48})")
-    return e, {"sec": (4, "i4"), "nanosec": (8, "u4"), "accel_z": (o + 16, "f8")}, [(12, 16 + n)]
-
-
 def _decode_fixed(datas: list[bytes], layout, names: tuple[str, ...]) -> tuple[np.ndarray, dict]:
     """Stamps (ns) and the named float fields (NaN where absent) of messages of one type."""
     n = len(datas)
@@ -256,13 +208,13 @@ def _decode_fixed(datas: list[bytes], layout, names: tuple[str, ...]) -> tuple[n
 
 def decode_joint_states(datas: list[bytes]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(stamp_ns, position[0], effort[0])`` of serialized JointState messages (NaN where an array is empty)."""
-    stamps, values = _decode_fixed(datas, _joint_state_layout, ("position", "effort"))
+    stamps, values = _decode_fixed(datas, joint_state_layout, ("position", "effort"))
     return stamps, values["position"], values["effort"]
 
 
 def decode_accel_z(datas: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
     """``(stamp_ns, accel.linear.z)`` of serialized AccelStamped messages."""
-    stamps, values = _decode_fixed(datas, _accel_stamped_layout, ("accel_z",))
+    stamps, values = _decode_fixed(datas, accel_stamped_layout, ("accel_z",))
     return stamps, values["accel_z"]
 
 
@@ -326,7 +278,7 @@ def read_bag(path: str | pathlib.Path) -> BagData:
         columns = {t: decode_joint_states(raw[strain[t]]) for t in TAILS}
         accel_stamps, accel = decode_accel_z(raw[BASE_ACCEL_TOPIC])
         commands = {t: decode_joint_states(raw[command[t]]) for t in TAILS}
-    except struct.error as err:
+    except (struct.error, CdrError) as err:
         raise BagError(f"bag {info.path}: a rig message is malformed ({_first_line(err)})") from None
     # Sorted unique stamps of each topic and the index of each one's first message.
     firsts = {t: np.unique(columns[t][0], return_index=True) for t in TAILS}

@@ -67,7 +67,8 @@ from tail_common.errors import BagError, ConfigError
 from tail_common.json_documents import decode_document
 from tail_common.parameters import TAILS
 from tail_common.ros.description import subscribe_rig_description
-from tail_common.ros.node_main import make_executor
+from tail_common.ros.node_main import freeze_startup_objects, make_executor
+from tail_common.ros.transport import apply_rig_transport
 from tail_common.ros.parameters import config_from_node, declare_config
 from tail_common.ros.qos import LATCHED_QOS, LOCKSTEP_QOS
 from tail_common.topics import (
@@ -466,6 +467,7 @@ def main(args=None) -> None:
     Like :func:`tail_common.ros.node_main.run_node`, but with its own SIGINT/SIGTERM
     handling so that a clean stop first takes what was already delivered.
     """
+    apply_rig_transport()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     signals = threading.Event()
     count = [0]
@@ -485,6 +487,7 @@ def main(args=None) -> None:
         node = BagRecorderNode()
         executor = make_executor()
         executor.add_node(node)
+        freeze_startup_objects()
         while not signals.is_set() and not node.stop_requested and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
         first = count[0]  # a further signal skips the wait

@@ -25,7 +25,8 @@ import rclpy
 from rclpy.parameter import Parameter
 
 from tail_common.ros.collector import SampleCollector
-from tail_common.ros.node_main import make_executor
+from tail_common.ros.node_main import freeze_startup_objects, make_executor
+from tail_common.ros.transport import apply_rig_transport
 from tail_common.topics import tail_namespace
 from tail_controllers.controller_node import TailControllerNode
 from tail_excitation.generator_node import ExcitationGeneratorNode
@@ -75,6 +76,7 @@ class InProcessGraph:
 
     def __init__(self, spec: GraphSpec, extra: tuple = (), domain_id: int | None = None):
         self.spec = spec
+        apply_rig_transport()  # (the middleware settings of every rig process; before the participant exists)
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.nodes = []
@@ -100,6 +102,7 @@ class InProcessGraph:
             self.executor = make_executor(self.context)
             for node in self.nodes:
                 self.executor.add_node(node)
+            freeze_startup_objects()
         except BaseException:
             self.close()
             raise

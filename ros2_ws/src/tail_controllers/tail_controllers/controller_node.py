@@ -59,6 +59,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import SetBool
 
+from tail_common.cdr import CdrError, JointStateEncoder, Vector3StampedEncoder, decode_joint_state
 from tail_common.config import flatten, to_mapping
 from tail_common.errors import ConfigError
 from tail_common.parameters import TAILS, load_plant_parameters
@@ -67,7 +68,7 @@ from tail_common.ros.description import subscribe_rig_description
 from tail_common.ros.node_main import run_node
 from tail_common.ros.parameters import config_from_node, declare_config, declare_value
 from tail_common.ros.qos import LATCHED_QOS, LOCKSTEP_QOS
-from tail_common.ros.stamps import ns_from_stamp, stamp_from_ns
+from tail_common.ros.stamps import stamp_from_ns
 from tail_common.segments import decode
 from tail_common.topics import SEGMENTS_TOPIC
 
@@ -122,10 +123,12 @@ class TailControllerNode(Node):
 
         self._command = JointState(name=[f"{self.tail}_tail"])
         self._command.header.frame_id = f"{self.tail}_tail_pzt"
-        self._power = Vector3Stamped()
-        self._power.header.frame_id = f"{self.tail}_tail_pzt"
+        # Samples come in, and commands and power go out, as serialized bytes (tail_common.cdr).
+        self._command_encoder = JointStateEncoder(f"{self.tail}_tail_pzt", f"{self.tail}_tail", position=False)
+        self._command_bytes = b""
+        self._power_encoder = Vector3StampedEncoder(f"{self.tail}_tail_pzt")
         self._last_stamp_ns: int | None = None
-        self._pending: list[JointState] = []
+        self._pending: list[tuple[int, float]] = []  # (stamp ns, strain ue) waiting for their segment
         self._pending_since = 0.0
         self._awaiting_segments = True
         self._watchdog = Watchdog(self.setup.safety.watchdog_timeout_s)
@@ -159,7 +162,7 @@ class TailControllerNode(Node):
         self._pub = self.create_publisher(JointState, "command", LOCKSTEP_QOS)
         self._power_pub = self.create_publisher(Vector3Stamped, "power", 10)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(JointState, "strain", self._on_strain, LOCKSTEP_QOS)
+        self.create_subscription(JointState, "strain", self._on_strain, LOCKSTEP_QOS, raw=True)
         self.create_subscription(String, SEGMENTS_TOPIC, self._on_segment, LATCHED_QOS)
         self.create_service(SetBool, "enable", self._on_enable)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -239,50 +242,52 @@ class TailControllerNode(Node):
         self._awaiting_segments = True
         self._drain(force=False)
 
-    def _on_strain(self, msg: JointState) -> None:
+    def _on_strain(self, data: bytes) -> None:
         now = time.monotonic()
-        self._watchdog.feed(now)
-        stamp_ns = ns_from_stamp(msg.header.stamp)
-        if stamp_ns == self._last_stamp_ns:
-            self._pub.publish(self._command)
+        try:
+            stamp_ns, strain, _ = decode_joint_state(data)
+        except CdrError:
+            self.counters["stale_samples"] += 1
             return
-        newest = ns_from_stamp(self._pending[-1].header.stamp) if self._pending else self._last_stamp_ns
+        self._watchdog.feed(now)
+        if strain is None:
+            strain = math.nan
+        if stamp_ns == self._last_stamp_ns:
+            self._pub.publish(self._command_bytes)
+            return
+        newest = self._pending[-1][0] if self._pending else self._last_stamp_ns
         if newest is not None and stamp_ns <= newest:
             if stamp_ns < newest:  # (equal: a re-send of the sample that is waiting for its segment)
                 self.counters["stale_samples"] += 1
             return
         if not self._pending and (not self._awaiting_segments or self.core.covers(stamp_ns)):
-            self._answer(msg, stamp_ns)  # the usual case: nothing waiting, the segment is here
+            self._answer(stamp_ns, strain)  # the usual case: nothing waiting, the segment is here
             return
         if not self._pending:
             self._pending_since = now
-        self._pending.append(msg)
+        self._pending.append((stamp_ns, strain))
         self._drain(force=False)
 
     def _drain(self, force: bool) -> None:
         """Answer the waiting samples whose segment has arrived (all of them with ``force``)."""
         while self._pending:
-            msg = self._pending[0]
-            stamp_ns = ns_from_stamp(msg.header.stamp)
+            stamp_ns, strain = self._pending[0]
             if not force and self._awaiting_segments and not self.core.covers(stamp_ns):
                 return
             self._pending.pop(0)
             self._pending_since = time.monotonic()
-            self._answer(msg, stamp_ns)
+            self._answer(stamp_ns, strain)
 
-    def _answer(self, msg: JointState, stamp_ns: int) -> None:
-        strain = msg.position[0] if msg.position else math.nan
+    def _answer(self, stamp_ns: int, strain: float) -> None:
         voltage = self.core.step(stamp_ns, strain)
-        self._command.header.stamp = msg.header.stamp
-        self._command.effort = [voltage]
+        self._command_bytes = self._command_encoder.encode(stamp_ns, effort=voltage)
         self._last_stamp_ns = stamp_ns
-        self._pub.publish(self._command)
+        self._pub.publish(self._command_bytes)
         core = self.core
         if core.samples % self.setup.power.publish_every_samples == 0:
-            self._power.header.stamp = msg.header.stamp
-            v = self._power.vector
-            v.x, v.y, v.z = core.power.power_w, core.power.mean_abs_power_w, core.power.peak_power_w
-            self._power_pub.publish(self._power)
+            power = core.power
+            self._power_pub.publish(self._power_encoder.encode(stamp_ns, power.power_w, power.mean_abs_power_w,
+                                                               power.peak_power_w))
         if (core.safety.invalid_samples, core.applied_events) != self._reported:
             self._report_news()
 
@@ -308,7 +313,7 @@ class TailControllerNode(Node):
         now = time.monotonic()
         if self._pending and now - self._pending_since >= self.setup.segment_wait_s:
             self.counters["segment_wait_timeouts"] += 1
-            t_s = ns_from_stamp(self._pending[0].header.stamp) * 1e-9
+            t_s = self._pending[0][0] * 1e-9
             self.get_logger().warn(f"no excitation segment covers t = {t_s:.4f} s after "
                                    f"{self.setup.segment_wait_s:g} s: answering without it")
             self._awaiting_segments = False

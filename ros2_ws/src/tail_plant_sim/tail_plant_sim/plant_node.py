@@ -27,13 +27,14 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from tail_common.acquisition import STANDARD_GRAVITY_M_S2
+from tail_common.cdr import AccelStampedEncoder, CdrError, JointStateEncoder, decode_joint_state, encode_clock
 from tail_common.errors import ConfigError, EscapeFault
 from tail_common.parameters import TAILS, PlantParameters, load_plant_parameters
 from tail_common.ros.description import publish_rig_description
 from tail_common.ros.node_main import run_node
 from tail_common.ros.parameters import config_from_node, declare_config, declare_value
 from tail_common.ros.qos import LATCHED_QOS, LOCKSTEP_QOS
-from tail_common.ros.stamps import ns_from_stamp, stamp_from_ns
+from tail_common.ros.stamps import stamp_from_ns
 from tail_common.segments import decode
 from tail_common.topics import BASE_ACCEL_TOPIC, SEGMENTS_TOPIC, command_topic, strain_topic
 from tail_model.rig import RigConfig, RigSimulator, describe, load_rig_config, new_session_id
@@ -69,18 +70,19 @@ class PlantSimulatorNode(Node):
         self._accel_pub = self.create_publisher(AccelStamped, BASE_ACCEL_TOPIC, LOCKSTEP_QOS)
         self._clock_pub = self.create_publisher(ClockMsg, "/clock", 10)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        # Samples go out, and commands come in, as serialized bytes (tail_common.cdr: rclpy's message
+        # objects cost most of a step).
         self._command_sub = {
             t: self.create_subscription(JointState, command_topic(t), lambda m, t=t: self._on_command(t, m),
-                                        LOCKSTEP_QOS)
+                                        LOCKSTEP_QOS, raw=True)
             for t in TAILS
         }
         self.create_subscription(String, SEGMENTS_TOPIC, self._on_segment, LATCHED_QOS)
 
-        self._strain_msg = {t: JointState(name=[f"{t}_tail"]) for t in TAILS}
-        self._accel_msg = AccelStamped()
-        self._accel_msg.header.frame_id = "shaker_head"
-        for t in TAILS:
-            self._strain_msg[t].header.frame_id = f"{t}_tail_gage"
+        self._strain_encoder = [JointStateEncoder(f"{t}_tail_gage", f"{t}_tail") for t in TAILS]
+        self._accel_encoder = AccelStampedEncoder("shaker_head")
+        self._sample_ns = 0
+        self._sample_bytes: tuple[bytes, ...] = ()
 
         # Lockstep bookkeeping.
         self._present = {t: t in self.settings.awaited_tails for t in TAILS}
@@ -161,13 +163,15 @@ class PlantSimulatorNode(Node):
         if self.state == "running" and self.settings.mode == "lockstep":
             self._advance_ready()
 
-    def _on_command(self, tail: str, msg: JointState) -> None:
-        if not msg.effort:
+    def _on_command(self, tail: str, data: bytes) -> None:
+        try:
+            stamp, _, voltage = decode_joint_state(data)
+        except CdrError:
+            voltage = None
+        if voltage is None:
             self.counters["stale_commands"] += 1
             return
-        stamp = ns_from_stamp(msg.header.stamp)
         self._last_answered_ns[tail] = max(self._last_answered_ns[tail], stamp)
-        voltage = float(msg.effort[0])
         if self.settings.mode == "realtime":
             if stamp == self.rig.t_ns:
                 self._answer[tail] = voltage
@@ -186,26 +190,27 @@ class PlantSimulatorNode(Node):
     # -- lockstep -----------------------------------------------------------------------
     def _publish_sample(self) -> None:
         sample = self.rig.measure()
-        stamp = stamp_from_ns(sample.t_ns)
-        for i, t in enumerate(TAILS):
-            m = self._strain_msg[t]
-            m.header.stamp = stamp
-            m.position = [sample.strain_ue[i]]
-            m.effort = [sample.excitation_force_ue_per_s2[i]]
-        a = self._accel_msg
-        a.header.stamp = stamp
-        a.accel.linear.z = sample.base_accel_g * STANDARD_GRAVITY_M_S2
-        self._send_sample(stamp, clock=sample.k % self.settings.clock_period_samples == 0)
+        t_ns = sample.t_ns
+        strain, force = sample.strain_ue, sample.excitation_force_ue_per_s2
+        self._sample_bytes = (
+            self._strain_encoder[0].encode(t_ns, strain[0], force[0]),
+            self._strain_encoder[1].encode(t_ns, strain[1], force[1]),
+            self._accel_encoder.encode(t_ns, sample.base_accel_g * STANDARD_GRAVITY_M_S2),
+        )
+        self._sample_ns = t_ns
+        self._send_sample(t_ns, clock=sample.k % self.settings.clock_period_samples == 0)
         self._published_k = sample.k
         self._answer = {}
         self._waiting_since = time.monotonic()
 
-    def _send_sample(self, stamp, clock: bool) -> None:
+    def _send_sample(self, t_ns: int, clock: bool) -> None:
+        """Publish the current sample's bytes (stamped ``t_ns``), with /clock when asked."""
         if clock:
-            self._clock_pub.publish(ClockMsg(clock=stamp))
-        for t in TAILS:
-            self._strain_pub[t].publish(self._strain_msg[t])
-        self._accel_pub.publish(self._accel_msg)
+            self._clock_pub.publish(encode_clock(t_ns))
+        right, left, accel = self._sample_bytes
+        self._strain_pub[TAILS[0]].publish(right)
+        self._strain_pub[TAILS[1]].publish(left)
+        self._accel_pub.publish(accel)
         self._last_send = time.monotonic()
 
     def _awaited_now(self) -> list[str]:
@@ -232,7 +237,7 @@ class PlantSimulatorNode(Node):
                 return
             if self.rig.needs_segment():
                 # Tell the generator where we are, then wait for its segment.
-                self._clock_pub.publish(ClockMsg(clock=stamp_from_ns(self.rig.t_ns)))
+                self._clock_pub.publish(encode_clock(self.rig.t_ns))
                 self._waiting_since = time.monotonic()
                 return
             self._publish_sample()
@@ -304,7 +309,7 @@ class PlantSimulatorNode(Node):
             self._advance_ready()
         elif now - self._last_send >= self.settings.resend_period_s:
             self.counters["resends"] += 1
-            self._send_sample(self._strain_msg[TAILS[0]].header.stamp, clock=False)
+            self._send_sample(self._sample_ns, clock=False)
 
     # -- real time ----------------------------------------------------------------------
     def _realtime_tick(self) -> None:

@@ -6,7 +6,8 @@ import sys
 import time
 from typing import Callable
 
-__all__ = ["run_node", "make_executor", "spin_until_shutdown", "wait_for_delivery", "DELIVERY_WAIT_S"]
+__all__ = ["run_node", "make_executor", "spin_until_shutdown", "wait_for_delivery", "freeze_startup_objects",
+           "DELIVERY_WAIT_S"]
 
 
 def make_executor(context=None):
@@ -31,6 +32,20 @@ def make_executor(context=None):
     from rclpy.experimental import EventsExecutor
 
     return EventsExecutor(context=context or rclpy.get_default_context())
+
+
+def freeze_startup_objects() -> None:
+    """Move every object alive after start-up out of the garbage collector's reach (``gc.freeze``).
+
+    A node's imports (numpy, scipy, rclpy, the message classes) leave a few hundred thousand
+    tracked objects; every full collection the per-sample allocations trigger walks all of them
+    (a pause of milliseconds inside a 0.5 ms sample period). Frozen, they are never scanned again;
+    the collector keeps running for what the loop itself allocates.
+    """
+    import gc
+
+    gc.collect()
+    gc.freeze()
 
 
 #: How long a process that ends its own run waits for its reliable subscribers to acknowledge the
@@ -103,7 +118,9 @@ def run_node(name: str, factory: Callable, args=None, exit_code: Callable | None
     from rclpy.executors import ExternalShutdownException
 
     from ..errors import ConfigError
+    from .transport import apply_rig_transport
 
+    apply_rig_transport()
     rclpy.init(args=args)
     node = None
     executor = None
@@ -112,6 +129,7 @@ def run_node(name: str, factory: Callable, args=None, exit_code: Callable | None
         node = factory()
         executor = make_executor()
         executor.add_node(node)
+        freeze_startup_objects()
 
         def finished() -> bool:
             fatal = getattr(node, "fatal_error", None)
