@@ -29,6 +29,13 @@
   closes the bag. A second signal skips the wait. rclpy's own signal
   handling is disabled for this (it would shut the context down before the
   delivered messages are taken).
+* Pacing (``acknowledge_samples``): every ``ack_every_samples`` samples (and on
+  a 20 ms timer) the recorder publishes on ``/rig/sample_ack`` the newest
+  sample instant it has taken on every sample topic (both strains and the base
+  accelerometer), while its writer queue holds fewer than
+  ``ACK_QUEUE_LIMIT`` messages; a lockstep plant with ``pacing_subscribers``
+  never runs more than its window ahead of it -- back-pressure for runs with
+  no controller in the loop, which would otherwise outrun the recorder.
 * ``~/status`` (std_srvs/Trigger) answers with the counters as JSON:
   received (in all and per topic), written, dropped, queue depth, closed
   segments, messages in the open segment, whether a segment is being closed,
@@ -59,9 +66,10 @@ from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import QoSProfile, qos_profile_parameter_events
 from rclpy.signals import SignalHandlerOptions
-from std_msgs.msg import String
+from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
+from tail_common.cdr import HeaderEncoder, decode_stamp
 from tail_common.config import param, to_mapping, validate
 from tail_common.errors import BagError, ConfigError
 from tail_common.json_documents import decode_document
@@ -79,6 +87,7 @@ from tail_common.topics import (
     PROGRAM_TOPIC,
     PROGRESS_TOPIC,
     RIG_DESCRIPTION_TOPIC,
+    SAMPLE_ACK_TOPIC,
     SEGMENTS_TOPIC,
     command_topic,
     power_topic,
@@ -88,6 +97,9 @@ from tail_common.topics import (
 from .metadata import EXPERIMENT_KEY, encode_metadata, experiment_metadata, package_versions, source_revision
 from .qos import offered_profile, subscription_qos
 from .writer import TIMESTAMP_MODES, BagWriter, WriterStats
+
+#: Sample acknowledgements wait while the writer thread has this many messages still to write.
+ACK_QUEUE_LIMIT = 50_000
 
 __all__ = ["RecorderSettings", "BagRecorderNode", "rig_topics", "message_class", "node_parameters", "spin_until_quiet",
            "main"]
@@ -135,6 +147,9 @@ class RecorderSettings:
     drain_timeout_s: float = param(10.0, description="on a clean stop, wait at most this long for messages "
                                    "published before it", unit="s", ge=0.0)
     ros_distro: str = param("jazzy", description="ros_distro written to metadata.yaml")
+    acknowledge_samples: bool = param(False, description="publish /rig/sample_ack: the newest sample taken on every "
+                                      "sample topic, so that a plant paced by it never outruns the recorder")
+    ack_every_samples: int = param(100, description="acknowledge after this many samples (and every 20 ms)", ge=1)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -234,6 +249,14 @@ class BagRecorderNode(Node):
         self.create_service(Trigger, "~/status", self._on_status)
         self._discover_topics()
         self.create_timer(s.discovery_period_s, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._sample_topics = (*(strain_topic(t) for t in TAILS), BASE_ACCEL_TOPIC)
+        self._taken_ns: dict[str, int] = {}  # sample topic -> newest stamp taken
+        self._acked_ns = -1
+        self._since_ack = 0
+        if s.acknowledge_samples:
+            self._ack_pub = self.create_publisher(Header, SAMPLE_ACK_TOPIC, LOCKSTEP_QOS)
+            self._ack_encoder = HeaderEncoder(self.get_fully_qualified_name())
+            self.create_timer(0.02, self._acknowledge, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"recording into {self.path} "
                                f"({'all topics' if s.all_topics else f'{len(s.topics)} topics'}, "
                                f"{s.segment_duration_s:g} s segments, {s.timestamps} timestamps)")
@@ -348,6 +371,22 @@ class BagRecorderNode(Node):
             self.writer.put(tid, data)
         else:
             self.writer.put(tid, data, self._receive_clock.now().nanoseconds)
+        if self.settings.acknowledge_samples and topic in self._sample_topics:
+            self._taken_ns[topic] = max(self._taken_ns.get(topic, -1), decode_stamp(data))
+            if topic == BASE_ACCEL_TOPIC:
+                self._since_ack += 1
+                if self._since_ack >= self.settings.ack_every_samples:
+                    self._acknowledge()
+
+    def _acknowledge(self) -> None:
+        """Publish the newest sample taken on every sample topic, if it advanced and the writer keeps up."""
+        if len(self._taken_ns) < len(self._sample_topics) or self._closing:
+            return
+        newest = min(self._taken_ns.values())
+        if newest > self._acked_ns and self.writer.queue_depth < ACK_QUEUE_LIMIT:
+            self._ack_pub.publish(self._ack_encoder.encode(newest))
+            self._acked_ns = newest
+            self._since_ack = 0
 
     def drain(self, stop_wall_ns: int, quiet_s: float, timeout_s: float, interrupted=lambda: False) -> None:
         """Take, directly from the subscriptions, everything published before wall time ``stop_wall_ns``.

@@ -38,6 +38,10 @@ __all__ = ["InProcessGraph", "ProcessGraph", "NodeSpec", "node_specs", "ros_args
            "local_collector"]
 
 
+#: Parameters of the plant and controllers that share a process with other nodes (InProcessGraph).
+SHARED_PROCESS = {"realtime_priority": 0, "lock_memory": False}
+
+
 def _overrides(params: Mapping[str, Any]) -> list[Parameter]:
     return [Parameter(k, value=v) for k, v in params.items()]
 
@@ -81,7 +85,10 @@ class InProcessGraph:
         rclpy.init(context=self.context, domain_id=domain_id)
         self.nodes = []
         try:
-            params = {s.name: s.parameters for s in node_specs(spec)}
+            # Real-time scheduling and locked memory are a process's; the graph shares this one (a test, a
+            # notebook, a job), so its nodes leave both alone.
+            params = {s.name: ({**s.parameters, **SHARED_PROCESS} if s.name != "excitation_generator" else s.parameters)
+                      for s in node_specs(spec)}
             sim = [Parameter("use_sim_time", value=True)]
             self.plant = PlantSimulatorNode(context=self.context,
                                             parameter_overrides=_overrides(params["plant_simulator"]))
@@ -192,8 +199,12 @@ class NodeSpec:
 
 def node_specs(spec: GraphSpec) -> list[NodeSpec]:
     """The graph's processes in start order (controllers and generator first, the plant -- the clock -- last)."""
+    plant = spec.plant.settings
+    # A real-time plant's controllers run under the same real-time scheduling (unless told otherwise).
+    realtime = ({"realtime_priority": plant.realtime_priority, "lock_memory": plant.lock_memory}
+                if plant.mode == "realtime" else {})
     specs = [NodeSpec(f"{tail}_controller", "tail_controllers", "tail_controller", tail_namespace(tail),
-                      dict(spec.controllers[tail].parameters), True)
+                      {**realtime, **spec.controllers[tail].parameters}, True)
              for tail in spec.present_tails]
     generator = spec.generator_parameters()
     if generator is not None:

@@ -14,11 +14,11 @@ Choices where the dissertation is silent:
 
 * The experiment design's prior and the "true" column are the plant's own parameter set (the shipped
   identified set; the true values are read back from each bag's metadata).
-* The runs are lockstep with zero-law controllers, not free-running (``wait_for_controllers:=none``):
-  free-running at 500 Hz, the recorder lost about a fifth of the samples of a 140 s run, both in one
-  process and with the recorder in its own process (measured while writing this; the identification
-  refuses such a bag, :class:`~tail_identification.pipeline.IdentificationRun`); lockstep cannot
-  lose one.
+* The runs are open loop with no controller in the loop (``wait_for_controllers:=none``): a zero-law
+  controller answering every sample cost a round trip per sample for nothing (0 V). What holds the
+  plant back instead is the recorder's pacing (:mod:`tail_bringup.recorded_run`): free-running without
+  it at 500 Hz, the recorder lost about a fifth of the samples of a 140 s run (the identification
+  refuses such a bag, :class:`~tail_identification.pipeline.IdentificationRun`); paced, it loses none.
 * ``--skip-identification`` leaves the part out.
 """
 
@@ -40,7 +40,7 @@ from tail_identification.pipeline import (
 )
 from tail_identification.plan import PlanSettings, identification_plan
 
-from .graph_spec import ControllerSpec, GraphSpec, PlantSpec
+from .graph_spec import GraphSpec, PlantSpec
 from .recorded_run import Recording, record_run
 
 __all__ = ["run_identification", "print_identification"]
@@ -58,9 +58,9 @@ def run_identification(spec, out: pathlib.Path) -> dict:
         program_file = out / f"identification_{experiment.name}_program.yaml"
         write_program(program_file, experiment.program)
         bag = pathlib.Path(spec.bag_dir) / f"main_job_identification_{experiment.name}_{stamp}"
-        # Zero-law controllers: open loop, and they take the plan's rate from the rig's description.
-        graph = GraphSpec(PlantSpec.from_parameters(experiment.rig), GeneratorSettings(program_file=str(program_file)),
-                          {t: ControllerSpec({"law": "zero"}) for t in TAILS})
+        # Open loop: no controller in the loop; the recorder paces the plant.
+        graph = GraphSpec(PlantSpec.from_parameters({**experiment.rig, "wait_for_controllers": "none"}),
+                          GeneratorSettings(program_file=str(program_file)), {t: None for t in TAILS})
         run = record_run(graph, Recording(bag, experiment.duration_s, processes=spec.processes,
                                           log_dir=out / f"logs_identification_{experiment.name}"),
                          domain_id=spec.ros_domain_id)

@@ -32,6 +32,11 @@ then builds its report from the bag with :func:`~tail_bags.reader.read_bag`.
 * The plant waits at start until every strain topic has all its
   subscribers (controller, recorder, collector) -- ``min_strain_subscribers``
   -- so the bag starts at sample 0.
+* The recorder paces the plant (its ``acknowledge_samples``, the plant's
+  ``pacing_subscribers``): the plant never runs more than its pacing window
+  ahead of what the recorder has taken, so a run with no controller in the
+  loop (nothing else holds the plant back) records every sample however fast
+  it runs, and a recorder starved of CPU slows the run instead of losing data.
 """
 
 from __future__ import annotations
@@ -102,7 +107,7 @@ class Recording:
 
     def recorder_settings(self) -> RecorderSettings:
         """The recorder's settings for this recording (bag path and experiment file filled in)."""
-        params = {**self.recorder, "output": str(self.bag_path)}
+        params = {"acknowledge_samples": True, **self.recorder, "output": str(self.bag_path)}
         if self.experiment_file:
             params["experiment_file"] = str(self.experiment_file)
         return from_mapping(RecorderSettings, params, where="recorder", require_all=False)
@@ -146,7 +151,8 @@ def record_run(graph: GraphSpec, recording: Recording, *, domain_id: int | None 
     if recording.bag_path.exists():
         raise BagError(f"bag {recording.bag_path} exists already; choose a new path (nothing was overwritten)")
     graph = graph.with_plant(duration_s=float(recording.duration_s),
-                             min_strain_subscribers=_subscribers_per_strain_topic(graph, recording.collect))
+                             min_strain_subscribers=_subscribers_per_strain_topic(graph, recording.collect),
+                             pacing_subscribers=int(recording.recorder_settings().acknowledge_samples))
     runner = _run_processes if recording.processes else _run_in_process
     return runner(graph, recording, domain_id=domain_id, stop=stop, tick=_Ticker(progress, progress_period_s))
 

@@ -24,7 +24,7 @@ from tail_identification.plan import PlanSettings, identification_plan
 from tail_identification.testing import plan_runs
 
 
-def test_main_job_records_the_plan_with_zero_law_controllers_and_reports_true_beside_identified(
+def test_main_job_records_the_plan_open_loop_with_no_controller_and_reports_true_beside_identified(
         tmp_path, capsys, monkeypatch):
     # The main job's identification part (main_job_identification) without the graph: its recordings are
     # replaced by the same experiments simulated (the recording is record_run's, the bag route the offline
@@ -46,8 +46,10 @@ def test_main_job_records_the_plan_with_zero_law_controllers_and_reports_true_be
     part = main_job_identification.run_identification(MainJobSpec(seed=0, bag_dir=str(tmp_path / "bags")), tmp_path)
     plan = identification_plan(load_plant_parameters(), PlanSettings(seed=0))
     assert [(k, g.plant, r.duration_s) for k, g, r in recorded] == [
-        (e.name, PlantSpec.from_parameters(e.rig), e.duration_s) for e in plan]
-    assert all(g.controllers == {t: ControllerSpec({"law": "zero"}) for t in TAILS} for _, g, _ in recorded)
+        (e.name, PlantSpec.from_parameters({**e.rig, "wait_for_controllers": "none"}), e.duration_s) for e in plan]
+    # Open loop with no controller in the loop (no round trip per sample): the recorder paces the plant.
+    assert all(g.controllers == {t: None for t in TAILS} for _, g, _ in recorded)
+    assert all(r.recorder_settings().acknowledge_samples for _, _, r in recorded)
     assert len(part["parameters"]) == 11 and all(row["in_interval"] for row in part["parameters"])
     assert all(abs(row["identified"] / row["true"] - 1) == pytest.approx(abs(row["relative_error"]))
                for row in part["parameters"])

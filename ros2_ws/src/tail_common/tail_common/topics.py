@@ -20,6 +20,8 @@ topic                      type                            content
 ``/excitation/program``    ``std_msgs/String``             JSON program the generator runs (latched)
 ``/rig/description``       ``std_msgs/String``             JSON rig description (latched; rig_description.py)
 ``/diagnostics``           ``diagnostic_msgs/DiagnosticArray``  rates, timeouts, faults
+``/rig/sample_ack``        ``std_msgs/Header``             a pacing subscriber's newest sample taken on
+                                                           every sample topic (stamp; frame_id = who)
 ``/identification/result`` ``std_msgs/String``             JSON identified parameters (latched)
 ``/identification/identify`` ``std_srvs/Trigger`` (service) run the identification now
 =========================  ==============================  =========================================
@@ -51,6 +53,7 @@ __all__ = [
     "PROGRAM_TOPIC",
     "PROGRAM_SCHEMA",
     "RIG_DESCRIPTION_TOPIC",
+    "SAMPLE_ACK_TOPIC",
     "IDENTIFICATION_RESULT_TOPIC",
     "IDENTIFY_SERVICE",
 ]
@@ -60,6 +63,10 @@ CLOCK_TOPIC = "/clock"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 #: The rig's description (JSON in std_msgs/String, latched): see :mod:`tail_common.rig_description`.
 RIG_DESCRIPTION_TOPIC = "/rig/description"
+#: Sample acknowledgements (std_msgs/Header: stamp = the newest sample instant taken on every sample topic,
+#: frame_id = the acknowledging node): a lockstep plant with ``pacing_subscribers`` never runs more than its
+#: window ahead of them (back-pressure for runs with no controller in the loop).
+SAMPLE_ACK_TOPIC = "/rig/sample_ack"
 SEGMENTS_TOPIC = "/excitation/segments"
 PROGRESS_TOPIC = "/excitation/progress"
 #: Schema of a progress report (JSON in std_msgs/String): step, stage, time left, ``done``.

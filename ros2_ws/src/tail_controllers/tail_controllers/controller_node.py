@@ -63,6 +63,7 @@ from tail_common.cdr import CdrError, JointStateEncoder, Vector3StampedEncoder, 
 from tail_common.config import flatten, to_mapping
 from tail_common.errors import ConfigError
 from tail_common.parameters import TAILS, load_plant_parameters
+from tail_common.realtime_os import configure_realtime
 from tail_common.rig_description import RigDescription, check_rate_matches
 from tail_common.ros.description import subscribe_rig_description
 from tail_common.ros.node_main import run_node
@@ -138,6 +139,14 @@ class TailControllerNode(Node):
         self._last_urgent = 0.0
         self._description_sub = subscribe_rig_description(self, self._on_rig_description)
         self.get_logger().info(f"{self.tail} tail: waiting for the rig description")
+        self._configure_realtime()
+
+    def _configure_realtime(self) -> None:
+        """SCHED_FIFO and locked memory when the setup asks (a real-time rig); a warning where the OS refuses."""
+        report = configure_realtime(self.setup.realtime_priority, self.setup.lock_memory,
+                                    what=f"{self.tail} controller")
+        for level, line in report.lines:
+            (self.get_logger().info if level == "info" else self.get_logger().warn)(line)
 
     def _on_rig_description(self, description: RigDescription | None, error: str | None) -> None:
         """Build the core for the rig's sample rate and filter, then join the loop (once)."""

@@ -132,6 +132,9 @@ class ControllerSetup:
     segment_wait_s: float = param(2.0, description="wall time a sample waits for the excitation segment covering it",
                                   unit="s", gt=0.0)
     diagnostics_period_s: float = param(1.0, description="wall period of /diagnostics", unit="s", gt=0.0)
+    realtime_priority: int = param(0, description="SCHED_FIFO priority of the node's threads (a real-time rig); "
+                                   "0 = the default scheduler", ge=0, le=99)
+    lock_memory: bool = param(False, description="lock the node's memory (mlockall; a real-time rig)")
 
     def __post_init__(self) -> None:
         validate(self)

@@ -9,9 +9,25 @@ plant counts a timeout, holds that tail's last command and stops waiting for
 it until it answers again -- a dead controller slows nothing down and hangs
 nothing. The plant also waits when no excitation segment covers t_k.
 
-Real time: a wall-clock timer advances one sample per period with whatever
-commands have arrived; a command that has not answered the previous sample
-in time is held and counted as late.
+Pacing (``pacing_subscribers``, lockstep): subscribers that must see every
+sample but answer none -- a bag recorder when no controller is in the loop --
+acknowledge the samples they have taken on ``/rig/sample_ack``; the plant
+never runs more than ``pacing_window_samples`` ahead of the slowest of them
+(back-pressure instead of a round trip per sample; the window is below the
+subscribers' history depth, so a sample can never be overwritten before it
+is taken). A pacing subscriber that leaves the graph is no longer waited for
+(logged, counted as ``pacing_lost``).
+
+Real time: the plant runs on a sample clock (:class:`tail_common.realtime.SampleClock`):
+sample k is published when it is due, and the interval [t_k, t_k+1) is
+integrated at the next sample instant with the commands that answered sample k
+by then; a command that has not is late -- the previous one is held -- and is
+counted. :class:`tail_common.realtime.LoopAccount` keeps, per sample, whether the
+commands arrived in time, the latency histogram (sample published -> command
+received), deadline misses and the longest stall, on ``/diagnostics``. With no
+late command a real-time run gives the lockstep run's samples. The plant asks the
+OS for SCHED_FIFO at ``realtime_priority`` and locked memory
+(:mod:`tail_common.realtime_os`) and logs what it got.
 """
 
 from __future__ import annotations
@@ -24,19 +40,28 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from std_msgs.msg import Header, String
 
 from tail_common.acquisition import STANDARD_GRAVITY_M_S2
-from tail_common.cdr import AccelStampedEncoder, CdrError, JointStateEncoder, decode_joint_state, encode_clock
+from tail_common.cdr import (
+    AccelStampedEncoder,
+    CdrError,
+    JointStateEncoder,
+    decode_header,
+    decode_joint_state,
+    encode_clock,
+)
 from tail_common.errors import ConfigError, EscapeFault
 from tail_common.parameters import TAILS, PlantParameters, load_plant_parameters
+from tail_common.realtime import LoopAccount, SampleClock
+from tail_common.realtime_os import configure_realtime
 from tail_common.ros.description import publish_rig_description
 from tail_common.ros.node_main import run_node
 from tail_common.ros.parameters import config_from_node, declare_config, declare_value
 from tail_common.ros.qos import LATCHED_QOS, LOCKSTEP_QOS
 from tail_common.ros.stamps import stamp_from_ns
 from tail_common.segments import decode
-from tail_common.topics import BASE_ACCEL_TOPIC, SEGMENTS_TOPIC, command_topic, strain_topic
+from tail_common.topics import BASE_ACCEL_TOPIC, SAMPLE_ACK_TOPIC, SEGMENTS_TOPIC, command_topic, strain_topic
 from tail_model.rig import RigConfig, RigSimulator, describe, load_rig_config, new_session_id
 
 from .settings import STATUS_NAME, PlantNodeSettings
@@ -83,6 +108,10 @@ class PlantSimulatorNode(Node):
         self._accel_encoder = AccelStampedEncoder("shaker_head")
         self._sample_ns = 0
         self._sample_bytes: tuple[bytes, ...] = ()
+        self._acked: dict[str, int] = {}  # pacing subscriber -> newest sample it acknowledged
+        self._pacing = self.settings.pacing_subscribers
+        if self._pacing:
+            self._ack_sub = self.create_subscription(Header, SAMPLE_ACK_TOPIC, self._on_ack, LOCKSTEP_QOS, raw=True)
 
         # Lockstep bookkeeping.
         self._present = {t: t in self.settings.awaited_tails for t in TAILS}
@@ -94,7 +123,7 @@ class PlantSimulatorNode(Node):
         self._last_send = 0.0
         self.counters = {
             "command_timeouts_right": 0, "command_timeouts_left": 0, "stale_commands": 0,
-            "late_commands": 0, "resends": 0, "excitation_timeouts": 0, "bad_segments": 0,
+            "late_commands": 0, "resends": 0, "excitation_timeouts": 0, "bad_segments": 0, "pacing_lost": 0,
         }
         self.state = "starting"
         self.fault: EscapeFault | None = None
@@ -111,8 +140,11 @@ class PlantSimulatorNode(Node):
                                               clock=steady)
         self.create_timer(self.settings.diagnostics_period_s, self._publish_diagnostics, clock=steady)
         if self.settings.mode == "realtime":
+            self._rt_clock = SampleClock(self.rig.period_ns)
+            self._rt_account = LoopAccount(self.settings.awaited_tails, self.rig.period_ns)
             self._rt_timer = self.create_timer(self.rig_config.sample_rate_hz ** -1, self._realtime_tick,
                                                clock=steady, autostart=False)
+            self._configure_realtime()
         self._startup_deadline = time.monotonic() + self.settings.startup_timeout_s
         self.get_logger().info(
             f"{self.settings.mode} at {self.rig_config.sample_rate_hz:g} Hz; waiting for controllers "
@@ -128,6 +160,8 @@ class PlantSimulatorNode(Node):
         for t in TAILS:
             if self._strain_pub[t].get_subscription_count() < self.settings.min_strain_subscribers:
                 return False
+        if self._pacing and self._ack_sub.get_publisher_count() < self._pacing:
+            return False
         return not (self.settings.wait_for_excitation and self.rig.current_segment() is None)
 
     def _start(self) -> None:
@@ -147,7 +181,9 @@ class PlantSimulatorNode(Node):
         self._started_wall = self._waiting_since = time.monotonic()
         self._rate_mark = (self._started_wall, self.rig.k)
         if self.settings.mode == "realtime":
+            self._rt_clock.start(self.rig.k)
             self._publish_sample()
+            self._rt_account.published(self.rig.k, time.monotonic_ns(), self._rt_clock.due_ns(self.rig.k))
             self._rt_timer.reset()
         else:
             self._advance_ready()
@@ -173,6 +209,7 @@ class PlantSimulatorNode(Node):
             return
         self._last_answered_ns[tail] = max(self._last_answered_ns[tail], stamp)
         if self.settings.mode == "realtime":
+            self._rt_account.answered(tail, stamp // self.rig.period_ns, time.monotonic_ns())
             if stamp == self.rig.t_ns:
                 self._answer[tail] = voltage
             else:
@@ -226,8 +263,8 @@ class PlantSimulatorNode(Node):
         burst_end = None
         while self.state == "running" and self.settings.mode == "lockstep" and self.context.ok():
             if self._published_k < self.rig.k:
-                # Sample k is not out yet: it needs a segment first.
-                if self.rig.needs_segment():
+                # Sample k is not out yet: it needs a segment first (and the pacing subscribers to catch up).
+                if self.rig.needs_segment() or self._paced_out():
                     return
                 self._publish_sample()
             if self._awaited_now():
@@ -239,6 +276,8 @@ class PlantSimulatorNode(Node):
                 # Tell the generator where we are, then wait for its segment.
                 self._clock_pub.publish(encode_clock(self.rig.t_ns))
                 self._waiting_since = time.monotonic()
+                return
+            if self._paced_out():
                 return
             self._publish_sample()
             if self._awaited_now():
@@ -288,6 +327,9 @@ class PlantSimulatorNode(Node):
         if self.state != "running" or self.settings.mode != "lockstep":
             return
         waited = now - self._waiting_since
+        if self._published_k < self.rig.k and self._paced_out():
+            self._check_pacing()
+            return
         if self._published_k < self.rig.k:  # waiting for a segment
             if waited >= self.settings.command_timeout_s:
                 self.counters["excitation_timeouts"] += 1
@@ -313,19 +355,57 @@ class PlantSimulatorNode(Node):
 
     # -- real time ----------------------------------------------------------------------
     def _realtime_tick(self) -> None:
+        """Serve every sample whose instant has come (more than one after a stall), each on its own deadline."""
         if self.state != "running":
             self._rt_timer.cancel()
             return
-        for t in self.settings.awaited_tails:
-            if t not in self._answer:
-                self.counters["late_commands"] += 1
-        self._step()
-        if self.state != "running":
+        due = self._rt_clock.last_due()
+        while self.rig.k < due:
+            # The interval of the sample that is out is integrated now, with the commands that answered it.
+            self.counters["late_commands"] += len(self._rt_account.close(self.rig.k))
+            self._step()
+            if self.state != "running":
+                return
+            if self.rig.needs_segment():
+                self.counters["excitation_timeouts"] += 1
+                self.rig.hold_excitation()
+            self._publish_sample()
+            self._rt_account.published(self.rig.k, time.monotonic_ns(), self._rt_clock.due_ns(self.rig.k))
+
+    def _configure_realtime(self) -> None:
+        """SCHED_FIFO and locked memory as the settings ask; one log line per request, a warning where refused."""
+        report = configure_realtime(self.settings.realtime_priority, self.settings.lock_memory, what="plant_simulator")
+        for level, line in report.lines:
+            (self.get_logger().info if level == "info" else self.get_logger().warn)(line)
+
+    # -- pacing -------------------------------------------------------------------------
+    def _on_ack(self, data: bytes) -> None:
+        try:
+            stamp, who = decode_header(data)
+        except CdrError:
             return
-        if self.rig.needs_segment():
-            self.counters["excitation_timeouts"] += 1
-            self.rig.hold_excitation()
-        self._publish_sample()
+        self._acked[who] = max(self._acked.get(who, -1), stamp // self.rig.period_ns)
+        if self.state == "running" and self.settings.mode == "lockstep" and self._published_k < self.rig.k:
+            self._advance_ready()
+
+    def _paced_out(self) -> bool:
+        """True while publishing sample k would run more than the window ahead of a pacing subscriber."""
+        if not self._pacing:
+            return False
+        slowest = min(self._acked.values()) if len(self._acked) >= self._pacing else -1
+        return self.rig.k - slowest > self.settings.pacing_window_samples
+
+    def _check_pacing(self) -> None:
+        """Stop waiting for pacing subscribers that have left the graph (watchdog, while paced out)."""
+        present = self._ack_sub.get_publisher_count()
+        if present < self._pacing:
+            self.counters["pacing_lost"] += self._pacing - present
+            self.get_logger().error(
+                f"{self._pacing - present} of {self._pacing} pacing subscriber(s) left the graph at sample "
+                f"{self.rig.k}: no longer waiting for them (their record of the run is incomplete)")
+            self._pacing = present
+            self._acked = dict(sorted(self._acked.items(), key=lambda kv: -kv[1])[:present])
+            self._advance_ready()
 
     # -- reporting ----------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
@@ -355,6 +435,8 @@ class PlantSimulatorNode(Node):
             "controllers_present": ",".join(t for t in TAILS if self._present[t]) or "none",
             **self.counters,
         }
+        if self.settings.mode == "realtime":
+            values.update(self._rt_account.summary())
         status = DiagnosticStatus(
             level=level, name=STATUS_NAME, message=message, hardware_id="twin_tail_sim",
             values=[KeyValue(key=k, value=str(v)) for k, v in values.items()],

@@ -36,11 +36,20 @@ class PlantNodeSettings:
                                    unit="s", gt=0.0)
     startup_timeout_s: float = param(10.0, description="wall time to wait for controllers and excitation at start",
                                      unit="s", ge=0.0)
-    clock_period_samples: int = param(10, description="publish /clock every this many samples", ge=1)
+    clock_period_samples: int = param(100, description="publish /clock every this many samples", ge=1)
     duration_s: float = param(0.0, description="stop after this much rig time; 0 = run until stopped",
                               unit="s", ge=0.0)
     shutdown_when_done: bool = param(False, description="exit the process when the run ends or faults")
     diagnostics_period_s: float = param(1.0, description="wall period of /diagnostics", unit="s", gt=0.0)
+    realtime_priority: int = param(50, description="realtime mode: SCHED_FIFO priority of the plant's threads; "
+                                   "0 = the default scheduler", ge=0, le=99)
+    lock_memory: bool = param(True, description="realtime mode: lock the plant's memory (mlockall)")
+    pacing_subscribers: int = param(
+        0, description="lockstep: subscribers acknowledging samples on /rig/sample_ack (a recorder) that the plant "
+        "never runs more than pacing_window_samples ahead of", ge=0)
+    pacing_window_samples: int = param(
+        1000, description="most samples the plant runs ahead of the slowest pacing subscriber; below the "
+        "subscribers' history depth", ge=1, le=4000)
 
     def __post_init__(self) -> None:
         validate(self)

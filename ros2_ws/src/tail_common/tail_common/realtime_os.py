@@ -1,0 +1,99 @@
+"""Standard real-time process set-up on Linux (ROS-free): SCHED_FIFO priority, locked memory, CPU affinity.
+
+What a process of a real-time loop asks of the OS (the practice of ROS 2's real-time guides and
+``cyclictest``): every thread under ``SCHED_FIFO`` at a fixed priority, so that the loop preempts
+every ordinary process on the machine and is preempted only by higher real-time work; all its
+memory locked (``mlockall(MCL_CURRENT | MCL_FUTURE)``), so that no page fault stalls a sample;
+optionally pinned to a set of CPUs.
+
+:func:`configure_realtime` applies what the OS allows and returns one line per request saying
+what happened -- applied, or refused with the reason and the fix (``CAP_SYS_NICE`` /
+``ulimit -r`` for the priority, ``CAP_IPC_LOCK`` / ``ulimit -l`` for the memory) -- which the
+caller logs. Nothing raises: a machine that refuses real-time scheduling still runs the loop,
+and says so. The priority is applied to every thread that exists (``/proc/self/task``): the
+middleware's receive and event threads were created when the node's participant was, and the
+threads created later inherit the policy of the thread that creates them.
+
+Linux's real-time throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default) keeps
+a runaway FIFO thread from locking up the machine; the rig's loops sleep between samples.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import dataclasses
+import os
+
+__all__ = ["RealtimeReport", "configure_realtime", "MCL_CURRENT", "MCL_FUTURE"]
+
+MCL_CURRENT = 1
+MCL_FUTURE = 2
+
+
+@dataclasses.dataclass(frozen=True)
+class RealtimeReport:
+    """What :func:`configure_realtime` got: ``priority`` None when not under SCHED_FIFO; one line per request."""
+
+    priority: int | None
+    memory_locked: bool
+    cpus: tuple[int, ...] | None
+    lines: tuple[tuple[str, str], ...]  # (level "info" | "warn", message)
+
+    @property
+    def fully_applied(self) -> bool:
+        """True when nothing asked for was refused."""
+        return all(level == "info" for level, _ in self.lines)
+
+
+def _threads() -> list[int]:
+    try:
+        return [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return [0]
+
+
+def configure_realtime(priority: int = 0, lock_memory: bool = False, cpus: tuple[int, ...] | None = None,
+                       what: str = "this process") -> RealtimeReport:
+    """Apply SCHED_FIFO at ``priority`` (1-99; 0 = leave the scheduling alone), mlockall, CPU affinity.
+
+    Returns a :class:`RealtimeReport`; ``what`` names the process in its lines.
+    """
+    lines: list[tuple[str, str]] = []
+    applied_priority = None
+    if priority:
+        if not 1 <= priority <= 99:
+            raise ValueError(f"real-time priority {priority} out of range; accepted: 1..99 (0 = off)")
+        refused = []
+        for tid in _threads():
+            try:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            except (OSError, AttributeError) as err:
+                refused.append(err)
+        if refused:
+            lines.append(("warn", f"{what}: SCHED_FIFO priority {priority} refused by the OS ({refused[0]}); running "
+                                  "under the default time-sharing scheduler, so other load on the machine delays "
+                                  "samples (grant CAP_SYS_NICE or raise 'ulimit -r')"))
+        else:
+            applied_priority = priority
+            lines.append(("info", f"{what}: SCHED_FIFO priority {priority} on all {len(_threads())} threads"))
+    locked = False
+    if lock_memory:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
+            locked = True
+            lines.append(("info", f"{what}: memory locked (mlockall current and future)"))
+        else:
+            err = os.strerror(ctypes.get_errno())
+            lines.append(("warn", f"{what}: memory not locked: mlockall refused ({err}); a page fault can stall a "
+                                  "sample (grant CAP_IPC_LOCK or raise 'ulimit -l')"))
+    applied_cpus = None
+    if cpus:
+        try:
+            for tid in _threads():
+                os.sched_setaffinity(tid, set(cpus))
+            applied_cpus = tuple(sorted(os.sched_getaffinity(0)))
+            lines.append(("info", f"{what}: pinned to CPU(s) {', '.join(map(str, applied_cpus))}"))
+        except (OSError, ValueError) as err:
+            lines.append(("warn", f"{what}: CPU affinity {sorted(cpus)} refused ({err}); running on any CPU"))
+    return RealtimeReport(applied_priority, locked, applied_cpus, tuple(lines))
