@@ -19,6 +19,8 @@ Choices where the dissertation is silent:
   plant back instead is the recorder's pacing (:mod:`tail_bringup.recorded_run`): free-running without
   it at 500 Hz, the recorder lost about a fifth of the samples of a 140 s run (the identification
   refuses such a bag, :class:`~tail_identification.pipeline.IdentificationRun`); paced, it loses none.
+* The recordings close a bag segment every ``SEGMENT_DURATION_S`` = 5 s instead of the recorder's default
+  1 s (measured: a third faster; what a crash can lose grows to 5 s of an experiment that is rerun).
 * ``--skip-identification`` leaves the part out.
 """
 
@@ -46,6 +48,10 @@ from .recorded_run import Recording, record_run
 __all__ = ["run_identification", "print_identification"]
 
 PARAMETER_FILE = "identified_plant_parameters.yaml"
+#: Bag segment length of the identification recordings (s): closing a segment (MCAP summary, metadata with
+#: every node's parameters, fsyncs) cost a run paced by its recorder about a third of its speed at 1 s; a
+#: crash loses at most this much of an experiment that is rerun anyway.
+SEGMENT_DURATION_S = 5.0
 
 
 def run_identification(spec, out: pathlib.Path) -> dict:
@@ -62,6 +68,7 @@ def run_identification(spec, out: pathlib.Path) -> dict:
         graph = GraphSpec(PlantSpec.from_parameters({**experiment.rig, "wait_for_controllers": "none"}),
                           GeneratorSettings(program_file=str(program_file)), {t: None for t in TAILS})
         run = record_run(graph, Recording(bag, experiment.duration_s, processes=spec.processes,
+                                          recorder={"segment_duration_s": SEGMENT_DURATION_S},
                                           log_dir=out / f"logs_identification_{experiment.name}"),
                          domain_id=spec.ros_domain_id)
         if run.fault:
