@@ -10,4 +10,4 @@ set -u
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
 cd "$ROOT"
-exec "$ROOT/ros2_ws/install/tail_identification/lib/tail_identification/main_job" "$@"
+exec "$ROOT/ros2_ws/install/tail_bringup/lib/tail_bringup/main_job" "$@"
