@@ -127,7 +127,7 @@ def ping_pong(round_trips: int, domain: int, raw: bool = True, qos_depth: int = 
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
-    from tail_common.ros.node_main import make_executor
+    from tail_common.ros.node_main import make_executor, spin_until_shutdown
 
     pong = pong_process(domain, raw, qos_depth, best_effort)
     context = rclpy.Context()
@@ -154,13 +154,13 @@ def ping_pong(round_trips: int, domain: int, raw: bool = True, qos_depth: int = 
     ex.add_node(node)
     try:
         wait_matched(node, pub)
-        resend = time.monotonic() + 1.0
         pub.publish(payload)
         deadline = time.monotonic() + 120
         while "end" not in marks and time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.05)
-            if best_effort and time.monotonic() > resend:  # (a lost best-effort message ends the chain)
-                resend = time.monotonic() + 1.0
+            # (spun as the nodes spin; a lost best-effort message ends the chain: start it again)
+            seen = count[0]
+            spin_until_shutdown(ex, context, until=lambda: "end" in marks or time.monotonic() > deadline)
+            if best_effort and count[0] == seen:
                 pub.publish(payload)
         if "end" not in marks:
             raise RuntimeError("ping-pong did not complete")

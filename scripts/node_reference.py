@@ -72,9 +72,12 @@ def reference() -> str:
         "| pub | `/clock` | `rosgraph_msgs/Clock` | rig time (every `clock_period_samples`, and whenever the plant "
         "waits for a segment) |",
         "| pub | `/diagnostics` | `diagnostic_msgs/DiagnosticArray` | state, steps/s, real-time factor, timeouts, "
-        "resends, late/stale commands, clipped samples, faults |",
+        "resends, late/stale commands, clipped samples, faults; in real time `rt_*`: samples with a late command, "
+        "latency percentiles and histogram (sample published -> command received), longest stall |",
         "| sub | `/right_tail/command`, `/left_tail/command` | `sensor_msgs/JointState` | `effort[0]` PZT voltage (V); "
         "stamp = the t_k it answers |",
+        "| sub | `/rig/sample_ack` | `std_msgs/Header` | with `pacing_subscribers`: the newest sample each pacing "
+        "subscriber has taken (stamp; `frame_id` names it) |",
         "| sub | `/excitation/segments` | `std_msgs/String` | JSON excitation segments (transient local) |",
         "",
         _table("Node parameters:", _rows(PlantNodeSettings) + [
@@ -140,6 +143,8 @@ def _bag_nodes() -> list[str]:
         "serialized bytes into the bag (MCAP segments, rosbag2 layout) |",
         "| service | `~/stop` | `std_srvs/Trigger` | clean stop: take everything published before it, close the bag |",
         "| service | `~/status` | `std_srvs/Trigger` | JSON counters: received, written, dropped, queue, segments |",
+        "| pub | `/rig/sample_ack` | `std_msgs/Header` | with `acknowledge_samples`: the newest sample taken on "
+        "both strain topics and the accelerometer (paces the plant) |",
         "",
         _table("Parameters:", _rows(RecorderSettings)),
         "#### bag_player (`tail_bags`)",

@@ -261,7 +261,7 @@ class PlantSimulatorNode(Node):
         Ctrl-C are served.
         """
         burst_end = None
-        while self.state == "running" and self.settings.mode == "lockstep" and self.context.ok():
+        while self.state == "running" and self.settings.mode == "lockstep":
             if self._published_k < self.rig.k:
                 # Sample k is not out yet: it needs a segment first (and the pacing subscribers to catch up).
                 if self.rig.needs_segment() or self._paced_out():
@@ -285,7 +285,8 @@ class PlantSimulatorNode(Node):
             now = time.monotonic()
             burst_end = burst_end or now + 0.005
             if now > burst_end:
-                self._yield_timer.reset()
+                if self.context.ok():  # (checked once a burst, not per sample: it takes a lock)
+                    self._yield_timer.reset()
                 return
 
     def _resume(self) -> None:

@@ -96,11 +96,23 @@ def _shutdown_requested(context=None, grace_s: float = SIGNAL_SHUTDOWN_GRACE_S) 
 
 
 def spin_until_shutdown(executor, context=None, until: Callable[[], bool] | None = None) -> None:
-    """Spin in short slices until the context shuts down (Ctrl-C, SIGTERM) or ``until()``."""
-    import rclpy
+    """Spin in slices of ``SPIN_SLICE_S`` until the context shuts down (Ctrl-C, SIGTERM) or ``until()``.
 
+    Each slice serves every event that comes in it inside the executor (``spin_until_future_complete``
+    on a future that never completes), instead of one ``spin_once`` -- and one round of this Python
+    loop, the context check and ``until()`` -- per message. The price: ``until()`` and a shutdown are
+    seen within a slice.
+    """
+    import rclpy
+    from rclpy.task import Future
+
+    never = Future()
     while rclpy.ok(context=context) and not (until is not None and until()):
-        executor.spin_once(timeout_sec=0.1)
+        executor.spin_until_future_complete(never, timeout_sec=SPIN_SLICE_S)
+
+
+#: Longest wall time between two checks of the context and ``until()`` in :func:`spin_until_shutdown`.
+SPIN_SLICE_S = 0.1
 
 
 def run_node(name: str, factory: Callable, args=None, exit_code: Callable | None = None) -> int:
