@@ -20,7 +20,8 @@ Choices where the dissertation is silent:
   it at 500 Hz, the recorder lost about a fifth of the samples of a 140 s run (the identification
   refuses such a bag, :class:`~tail_identification.pipeline.IdentificationRun`); paced, it loses none.
 * The recordings close a bag segment every ``SEGMENT_DURATION_S`` = 5 s instead of the recorder's default
-  1 s (measured: a third faster; what a crash can lose grows to 5 s of an experiment that is rerun).
+  1 s (measured: the paced run goes about 1.6x as fast; what a crash can lose grows to 5 s of an
+  experiment that is rerun).
 * ``--skip-identification`` leaves the part out.
 """
 
@@ -49,8 +50,8 @@ __all__ = ["run_identification", "print_identification"]
 
 PARAMETER_FILE = "identified_plant_parameters.yaml"
 #: Bag segment length of the identification recordings (s): closing a segment (MCAP summary, metadata with
-#: every node's parameters, fsyncs) cost a run paced by its recorder about a third of its speed at 1 s; a
-#: crash loses at most this much of an experiment that is rerun anyway.
+#: every node's parameters, fsyncs) every second cost a run paced by its recorder about 40 % of its speed
+#: (in one process); a crash loses at most this much of an experiment that is rerun anyway.
 SEGMENT_DURATION_S = 5.0
 
 
