@@ -362,12 +362,12 @@ class PlantSimulatorNode(Node):
             return
         due = self._rt_clock.last_due()
         if due <= self.rig.k:
-            # The timer fired just before the next sample instant (its phase and the clock's differ by
-            # microseconds): wait that out here rather than a whole period for the next tick.
-            wait_s = self._rt_clock.seconds_until(self.rig.k + 1)
-            if wait_s > 0.5 * self.rig.period_ns * 1e-9:
+            # The timer fired a little before the next sample instant (timer and clock phases differ by
+            # microseconds, timer jitter): serve that sample now, early by less than a quarter period,
+            # rather than a whole period late at the next tick. (Never sleep here: that would hold up
+            # the command callbacks of this same executor.)
+            if self._rt_clock.seconds_until(self.rig.k + 1) > 0.25 * self.rig.period_ns * 1e-9:
                 return
-            time.sleep(max(wait_s, 0.0))
             due = self.rig.k + 1
         while self.rig.k < due:
             # The interval of the sample that is out is integrated now, with the commands that answered it.
