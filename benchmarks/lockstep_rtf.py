@@ -119,9 +119,19 @@ def wait_matched(node, pub, topic: str = "/bench/pong", timeout_s: float = 30.0)
     time.sleep(0.5)
 
 
+def _cpu_s(pid: int | str = "self") -> float:
+    """User + system CPU time of a process (all its threads), s."""
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def ping_pong(round_trips: int, domain: int, raw: bool = True, qos_depth: int = 5000,
-              best_effort: bool = False) -> float:
-    """Round trips per second between this process and a pong process (the environment's transport)."""
+              best_effort: bool = False) -> tuple[float, float]:
+    """Round trips per second between this process and a pong process (the environment's transport).
+
+    Also returns the CPU time both processes spent per round trip (us): on a shared machine the rate
+    says how much CPU the pair got, the CPU time what a round trip costs.
+    """
     import rclpy
     from rclpy.node import Node
     from rclpy.serialization import serialize_message
@@ -144,8 +154,10 @@ def ping_pong(round_trips: int, domain: int, raw: bool = True, qos_depth: int = 
         count[0] += 1
         if count[0] == 100:
             marks["start"] = time.perf_counter()
+            marks["cpu_start"] = _cpu_s() + _cpu_s(pong.pid)
         if count[0] == round_trips + 100:
             marks["end"] = time.perf_counter()
+            marks["cpu_end"] = _cpu_s() + _cpu_s(pong.pid)
             return
         pub.publish(payload)
 
@@ -164,7 +176,8 @@ def ping_pong(round_trips: int, domain: int, raw: bool = True, qos_depth: int = 
                 pub.publish(payload)
         if "end" not in marks:
             raise RuntimeError("ping-pong did not complete")
-        return round_trips / (marks["end"] - marks["start"])
+        return (round_trips / (marks["end"] - marks["start"]),
+                (marks["cpu_end"] - marks["cpu_start"]) / round_trips * 1e6)
     finally:
         ex.shutdown()
         node.destroy_node()
@@ -302,19 +315,24 @@ def transport_study(args) -> None:
         "default, message objects instead of bytes": ("default", {}, {"raw": False}),
     }
     runs = {name: [] for name in variants}
+    cpu = {name: [] for name in variants}
     for _ in range(args.repeats):
         for name, (kind, extra, kwargs) in variants.items():
             with transport(kind, extra):
-                runs[name].append(ping_pong(args.round_trips, args.domain, **kwargs))
-    base = statistics.median(runs["default (asynchronous publication, UDP + shared memory)"])
-    print(f"ping-pong round trips/s between two processes, JointState bytes unless named, {args.repeats} interleaved "
-          "runs (median; all runs in brackets)")
+                rate, cpu_us = ping_pong(args.round_trips, args.domain, **kwargs)
+            runs[name].append(rate)
+            cpu[name].append(cpu_us)
+    default = "default (asynchronous publication, UDP + shared memory)"
+    base, base_cpu = statistics.median(runs[default]), statistics.median(cpu[default])
+    print(f"ping-pong between two processes, JointState bytes unless named, {args.repeats} interleaved runs (median; "
+          "all runs in brackets): round trips/s, and CPU time of both processes per round trip")
     for name, values in runs.items():
-        m = statistics.median(values)
-        print(f"  {name:58s} {m:7.0f}  x{m / base:4.2f} of default  [{_fmt_runs(values)}]")
+        m, c = statistics.median(values), statistics.median(cpu[name])
+        print(f"  {name:58s} {m:7.0f}/s x{m / base:4.2f}  CPU {c:5.0f} us x{c / base_cpu:4.2f}  "
+              f"[{_fmt_runs(values)}] [{_fmt_runs(cpu[name])}]")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"transport_study": runs}, f, indent=2)
+            json.dump({"transport_study": runs, "cpu_us_per_round_trip": cpu}, f, indent=2)
 
 
 def main() -> None:
@@ -348,11 +366,11 @@ def main() -> None:
     details = {"open_loop_500": [], "open_loop_2000": []}
     for _ in range(args.repeats):
         with transport("default") as env:
-            runs["ping_pong_objects_default"].append(ping_pong(args.round_trips, args.domain, raw=False))
-            runs["ping_pong_default"].append(ping_pong(args.round_trips, args.domain))
+            runs["ping_pong_objects_default"].append(ping_pong(args.round_trips, args.domain, raw=False)[0])
+            runs["ping_pong_default"].append(ping_pong(args.round_trips, args.domain)[0])
             runs["processes_default"].append(processes(args.rig_seconds, args.domain, PASS_THROUGH, env))
         with transport("rig") as env:
-            runs["ping_pong"].append(ping_pong(args.round_trips, args.domain))
+            runs["ping_pong"].append(ping_pong(args.round_trips, args.domain)[0])
             runs["in_process"].append(in_process(args.rig_seconds, args.domain))
             runs["processes"].append(processes(args.rig_seconds, args.domain, PASS_THROUGH, env))
             runs["processes_laws"].append(processes(args.rig_seconds, args.domain, LAWS, env))

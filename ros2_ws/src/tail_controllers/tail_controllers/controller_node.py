@@ -29,6 +29,11 @@ code 2). Only then does it join the loop: relative to its namespace
 * publishes ``/diagnostics``: saturation time, amplitude and slew limit hits,
   invalid samples, watchdog trips, power, events -- periodically and at once
   when an invalid sample or a watchdog trip occurs;
+* takes its samples and publishes its commands and power as serialized bytes
+  (:mod:`tail_common.cdr`: the same messages, without rclpy's per-field
+  conversion), and with ``realtime_priority`` / ``lock_memory`` (a real-time
+  rig; the bring-up sets them from a real-time plant) runs its threads under
+  SCHED_FIFO with its memory locked (:mod:`tail_common.realtime_os`);
 * runs the watchdog on the wall clock: when no strain has arrived for
   ``safety.watchdog_timeout_s`` it publishes 0 V, stamped 1 ns after the last
   sample it answered (a command after that sample, answering none: a lockstep
