@@ -25,7 +25,8 @@ import rclpy
 from rclpy.parameter import Parameter
 
 from tail_common.ros.collector import SampleCollector
-from tail_common.ros.node_main import make_executor
+from tail_common.ros.node_main import freeze_startup_objects, make_executor
+from tail_common.ros.transport import apply_rig_transport
 from tail_common.topics import tail_namespace
 from tail_controllers.controller_node import TailControllerNode
 from tail_excitation.generator_node import ExcitationGeneratorNode
@@ -35,6 +36,10 @@ from .graph_spec import GraphSpec
 
 __all__ = ["InProcessGraph", "ProcessGraph", "NodeSpec", "node_specs", "ros_args", "executable_path",
            "local_collector"]
+
+
+#: Parameters of the plant and controllers that share a process with other nodes (InProcessGraph).
+SHARED_PROCESS = {"realtime_priority": 0, "lock_memory": False}
 
 
 def _overrides(params: Mapping[str, Any]) -> list[Parameter]:
@@ -76,11 +81,15 @@ class InProcessGraph:
     def __init__(self, spec: GraphSpec, extra: tuple = (), domain_id: int | None = None):
         spec = spec.with_session()
         self.spec = spec
+        apply_rig_transport()  # (the middleware settings of every rig process; before the participant exists)
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.nodes = []
         try:
-            params = {s.name: s.parameters for s in node_specs(spec)}
+            # Real-time scheduling and locked memory are a process's; the graph shares this one (a test, a
+            # notebook, a job), so its nodes leave both alone.
+            params = {s.name: ({**s.parameters, **SHARED_PROCESS} if s.name != "excitation_generator" else s.parameters)
+                      for s in node_specs(spec)}
             sim = [Parameter("use_sim_time", value=True)]
             self.plant = PlantSimulatorNode(context=self.context,
                                             parameter_overrides=_overrides(params["plant_simulator"]))
@@ -101,6 +110,7 @@ class InProcessGraph:
             self.executor = make_executor(self.context)
             for node in self.nodes:
                 self.executor.add_node(node)
+            freeze_startup_objects()
         except BaseException:
             self.close()
             raise
@@ -195,8 +205,12 @@ def node_specs(spec: GraphSpec) -> list[NodeSpec]:
     call), the controllers and the generator are bound to it: they ignore any other rig on the domain.
     """
     session = {"session_id": spec.plant.session_id} if spec.plant.session_id else {}
+    plant = spec.plant.settings
+    # A real-time plant's controllers run under the same real-time scheduling (unless told otherwise).
+    realtime = ({"realtime_priority": plant.realtime_priority, "lock_memory": plant.lock_memory}
+                if plant.mode == "realtime" else {})
     specs = [NodeSpec(f"{tail}_controller", "tail_controllers", "tail_controller", tail_namespace(tail),
-                      {**spec.controllers[tail].parameters, **session}, True)
+                      {**realtime, **spec.controllers[tail].parameters, **session}, True)
              for tail in spec.present_tails]
     generator = spec.generator_parameters()
     if generator is not None:

@@ -316,9 +316,11 @@ def test_a_controller_process_stalled_past_the_command_timeout_makes_the_lockste
 def test_every_callback_takes_any_message_without_an_exception(ros_domain):
     # Property-based (hypothesis): the plant's and a controller's topic callbacks, called directly with any
     # content a message of their type can carry -- any text, stamps, frames, NaN/inf, empty or long arrays --
-    # never raise; what they cannot use they drop and count.
+    # and with any bytes (the sample and command callbacks take serialized messages), never raise; what they
+    # cannot use they drop and count.
     import rclpy
     from hypothesis import HealthCheck, given, settings, strategies as st
+    from rclpy.serialization import serialize_message
 
     from tail_controllers.controller_node import TailControllerNode
     from tail_plant_sim.plant_node import PlantSimulatorNode
@@ -341,12 +343,17 @@ def test_every_callback_takes_any_message_without_an_exception(ros_domain):
             st.lists(floats, max_size=3), st.lists(floats, max_size=3))
         texts = st.text(max_size=200) | st.sampled_from(["", "{}", "[" * 5000, json.dumps({"schema": "x"})])
 
+        # A serialized message as it is, cut short, or with bytes flipped; or any bytes at all.
+        messages = st.builds(lambda msg, cut, flips: _damaged(serialize_message(msg), cut, flips), joint_states,
+                             st.none() | st.integers(0, 200), st.lists(st.integers(0, 10**6), max_size=3))
+        datas = messages | st.binary(max_size=300)
+
         @settings(max_examples=150, deadline=None, suppress_health_check=list(HealthCheck))
-        @given(joint_states, texts, st.sampled_from(TAILS))
-        def check(msg, text, tail):
-            plant._on_command(tail, msg)
+        @given(datas, texts, st.sampled_from(TAILS))
+        def check(data, text, tail):
+            plant._on_command(tail, data)
             plant._on_segment(String(data=text))
-            controller._on_strain(msg)
+            controller._on_strain(data)
             controller._on_segment(String(data=text))
 
         check()
@@ -358,6 +365,14 @@ def test_every_callback_takes_any_message_without_an_exception(ros_domain):
         for node in nodes:
             node.destroy_node()
         rclpy.shutdown(context=context)
+
+
+def _damaged(data: bytes, cut, flips) -> bytes:
+    data = bytearray(data if cut is None else data[:cut])
+    for at in flips:
+        if data:
+            data[at % len(data)] ^= 0xFF
+    return bytes(data)
 
 
 def _joint_state(sec, nsec, frame, position, effort):

@@ -29,6 +29,11 @@ code 2). Only then does it join the loop: relative to its namespace
 * publishes ``/diagnostics``: saturation time, amplitude and slew limit hits,
   invalid samples, watchdog trips, power, events -- periodically and at once
   when an invalid sample or a watchdog trip occurs;
+* takes its samples and publishes its commands and power as serialized bytes
+  (:mod:`tail_common.cdr`: the same messages, without rclpy's per-field
+  conversion), and with ``realtime_priority`` / ``lock_memory`` (a real-time
+  rig; the bring-up sets them from a real-time plant) runs its threads under
+  SCHED_FIFO with its memory locked (:mod:`tail_common.realtime_os`);
 * runs the watchdog on the wall clock: when no strain has arrived for
   ``safety.watchdog_timeout_s`` (of the node's own running time: a stall of its
   process does not count, :mod:`tail_common.supervision`) it ramps the drive to
@@ -72,15 +77,17 @@ from std_msgs.msg import String
 from std_srvs.srv import SetBool
 
 from tail_common.actuator_limits import check_within_limits
+from tail_common.cdr import CdrError, JointStateEncoder, Vector3StampedEncoder, decode_header, decode_joint_state
 from tail_common.config import flatten, to_mapping
 from tail_common.errors import ConfigError
 from tail_common.parameters import TAILS, load_plant_parameters
+from tail_common.realtime_os import configure_realtime
 from tail_common.rig_description import RigDescription, check_rate_matches
 from tail_common.ros.description import subscribe_rig_description
 from tail_common.ros.node_main import run_node
 from tail_common.ros.parameters import config_from_node, declare_config, declare_value, refuse_undeclared_overrides
 from tail_common.ros.qos import LATCHED_QOS, LOCKSTEP_QOS
-from tail_common.ros.stamps import ns_from_stamp, stamp_from_ns
+from tail_common.ros.stamps import stamp_from_ns
 from tail_common.segments import decode
 from tail_common.session import check_session_id, frame_session, tag_frame
 from tail_common.supervision import SilenceTimer
@@ -142,10 +149,13 @@ class TailControllerNode(Node):
 
         self._command = JointState(name=[f"{self.tail}_tail"])
         self._command.header.frame_id = f"{self.tail}_tail_pzt"
-        self._power = Vector3Stamped()
-        self._power.header.frame_id = f"{self.tail}_tail_pzt"
+        # Samples come in, and commands and power go out, as serialized bytes (tail_common.cdr); the command
+        # frame carries the session (set with the rig description).
+        self._command_encoder = JointStateEncoder(f"{self.tail}_tail_pzt", f"{self.tail}_tail", position=False)
+        self._command_bytes = b""
+        self._power_encoder = Vector3StampedEncoder(f"{self.tail}_tail_pzt")
         self._last_stamp_ns: int | None = None
-        self._pending: list[JointState] = []
+        self._pending: list[tuple[int, float]] = []  # (stamp ns, strain ue) waiting for their segment
         self._segment_wait = SilenceTimer(clock=self._wall)
         self._awaiting_segments = True
         self._watchdog = Watchdog(self.setup.safety.watchdog_timeout_s)
@@ -159,6 +169,14 @@ class TailControllerNode(Node):
         self._description_sub = subscribe_rig_description(self, self._on_rig_description)
         refuse_undeclared_overrides(self)
         self.get_logger().info(f"{self.tail} tail: waiting for the rig description")
+        self._configure_realtime()
+
+    def _configure_realtime(self) -> None:
+        """SCHED_FIFO and locked memory when the setup asks (a real-time rig); a warning where the OS refuses."""
+        report = configure_realtime(self.setup.realtime_priority, self.setup.lock_memory,
+                                    what=f"{self.tail} controller")
+        for level, line in report.lines:
+            (self.get_logger().info if level == "info" else self.get_logger().warn)(line)
 
     def _on_rig_description(self, description: RigDescription | None, error: str | None) -> None:
         """Build the core for the rig's sample rate and filter, then join the loop (once)."""
@@ -191,13 +209,14 @@ class TailControllerNode(Node):
         self.core = core
         self.session_id = description.session_id
         self._command.header.frame_id = tag_frame(f"{self.tail}_tail_pzt", self.session_id)
+        self._command_encoder = JointStateEncoder(self._command.header.frame_id, f"{self.tail}_tail", position=False)
         self._period_ns = description.sample_period_ns
         # A sample further ahead than the watchdog time is no next sample: the loop was dead in between.
         self._max_gap_ns = max(self._period_ns, int(self.setup.safety.watchdog_timeout_s * 1e9))
         self._pub = self.create_publisher(JointState, "command", LOCKSTEP_QOS)
         self._power_pub = self.create_publisher(Vector3Stamped, "power", 10)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(JointState, "strain", self._on_strain, LOCKSTEP_QOS)
+        self.create_subscription(JointState, "strain", self._on_strain, LOCKSTEP_QOS, raw=True)
         self.create_subscription(String, SEGMENTS_TOPIC, self._on_segment, LATCHED_QOS)
         self.create_service(SetBool, "enable", self._on_enable)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -282,36 +301,41 @@ class TailControllerNode(Node):
         self._awaiting_segments = True
         self._drain(force=False)
 
-    def _on_strain(self, msg: JointState) -> None:
-        if not self._expected(msg):
+    def _on_strain(self, data: bytes) -> None:
+        try:
+            stamp_ns, frame_id = decode_header(data)
+            _, strain, _ = decode_joint_state(data)
+        except CdrError:
+            self.counters["bad_samples"] += 1  # (not a JointState of the rig's layout)
+            return
+        if not self._expected(stamp_ns, frame_id):
             return
         now = self._wall()
         self._watchdog.feed(now)
-        stamp_ns = ns_from_stamp(msg.header.stamp)
+        strain = math.nan if strain is None else strain
         if stamp_ns == self._last_stamp_ns:
-            self._pub.publish(self._command)
+            self._pub.publish(self._command_bytes)
             return
-        newest = ns_from_stamp(self._pending[-1].header.stamp) if self._pending else self._last_stamp_ns
+        newest = self._pending[-1][0] if self._pending else self._last_stamp_ns
         if newest is not None and stamp_ns <= newest:
             return  # a re-send of the sample that is waiting for its segment
         if not self._pending and (not self._awaiting_segments or self.core.covers(stamp_ns)):
-            self._answer(msg, stamp_ns)  # the usual case: nothing waiting, the segment is here
+            self._answer(stamp_ns, strain)  # the usual case: nothing waiting, the segment is here
             return
         if not self._pending:
             self._segment_wait.restart(now)
-        self._pending.append(msg)
+        self._pending.append((stamp_ns, strain))
         self._drain(force=False)
 
-    def _expected(self, msg: JointState) -> bool:
+    def _expected(self, stamp_ns: int, frame_id: str) -> bool:
         """True for a sample of this rig's session that may be the next one (module docstring); else counted."""
-        if frame_session(msg.header.frame_id) != self.session_id:
+        if frame_session(frame_id) != self.session_id:
             self.counters["foreign_samples"] += 1
             return False
-        stamp_ns = ns_from_stamp(msg.header.stamp)
         if stamp_ns < 0 or stamp_ns % self._period_ns:
             self.counters["bad_samples"] += 1  # (not on the rig's sample grid)
             return False
-        newest = ns_from_stamp(self._pending[-1].header.stamp) if self._pending else self._last_stamp_ns
+        newest = self._pending[-1][0] if self._pending else self._last_stamp_ns
         if newest is None or self._reacquire:
             # The first sample, or the first after a watchdog trip: a new sequence starts here (an earlier stamp
             # than the last one too -- a sample that captured the sequence from the future is forgotten).
@@ -331,28 +355,24 @@ class TailControllerNode(Node):
     def _drain(self, force: bool) -> None:
         """Answer the waiting samples whose segment has arrived (all of them with ``force``)."""
         while self._pending:
-            msg = self._pending[0]
-            stamp_ns = ns_from_stamp(msg.header.stamp)
+            stamp_ns, strain = self._pending[0]
             if not force and self._awaiting_segments and not self.core.covers(stamp_ns):
                 return
             self._pending.pop(0)
             self._segment_wait.restart()
-            self._answer(msg, stamp_ns)
+            self._answer(stamp_ns, strain)
 
-    def _answer(self, msg: JointState, stamp_ns: int) -> None:
+    def _answer(self, stamp_ns: int, strain: float) -> None:
         self._stop_ramp()
-        strain = msg.position[0] if msg.position else math.nan
         voltage = self.core.step(stamp_ns, strain)
-        self._command.header.stamp = msg.header.stamp
-        self._command.effort = [voltage]
+        self._command_bytes = self._command_encoder.encode(stamp_ns, effort=voltage)
         self._last_stamp_ns = stamp_ns
-        self._pub.publish(self._command)
+        self._pub.publish(self._command_bytes)
         core = self.core
         if core.samples % self.setup.power.publish_every_samples == 0:
-            self._power.header.stamp = msg.header.stamp
-            v = self._power.vector
-            v.x, v.y, v.z = core.power.power_w, core.power.mean_abs_power_w, core.power.peak_power_w
-            self._power_pub.publish(self._power)
+            power = core.power
+            self._power_pub.publish(self._power_encoder.encode(stamp_ns, power.power_w, power.mean_abs_power_w,
+                                                               power.peak_power_w))
         if (core.safety.invalid_samples, core.applied_events) != self._reported:
             self._report_news()
 
@@ -378,7 +398,7 @@ class TailControllerNode(Node):
         now = self._wall()
         if self._pending and self._segment_wait.elapsed(now) >= self.setup.segment_wait_s:
             self.counters["segment_wait_timeouts"] += 1
-            t_s = ns_from_stamp(self._pending[0].header.stamp) * 1e-9
+            t_s = self._pending[0][0] * 1e-9
             self.get_logger().warn(f"no excitation segment covers t = {t_s:.4f} s after "
                                    f"{self.setup.segment_wait_s:g} s: answering without it")
             self._awaiting_segments = False

@@ -7,7 +7,7 @@ import time
 from typing import Callable
 
 __all__ = ["run_node", "make_executor", "spin_until_shutdown", "wait_for_delivery", "check_parameter_files",
-           "DELIVERY_WAIT_S"]
+           "freeze_startup_objects", "DELIVERY_WAIT_S"]
 
 
 def make_executor(context=None):
@@ -32,6 +32,20 @@ def make_executor(context=None):
     from rclpy.experimental import EventsExecutor
 
     return EventsExecutor(context=context or rclpy.get_default_context())
+
+
+def freeze_startup_objects() -> None:
+    """Move every object alive after start-up out of the garbage collector's reach (``gc.freeze``).
+
+    A node's imports (numpy, scipy, rclpy, the message classes) leave a few hundred thousand
+    tracked objects; every full collection the per-sample allocations trigger walks all of them
+    (a pause of milliseconds inside a 0.5 ms sample period). Frozen, they are never scanned again;
+    the collector keeps running for what the loop itself allocates.
+    """
+    import gc
+
+    gc.collect()
+    gc.freeze()
 
 
 #: How long a process that ends its own run waits for its reliable subscribers to acknowledge the
@@ -82,11 +96,23 @@ def _shutdown_requested(context=None, grace_s: float = SIGNAL_SHUTDOWN_GRACE_S) 
 
 
 def spin_until_shutdown(executor, context=None, until: Callable[[], bool] | None = None) -> None:
-    """Spin in short slices until the context shuts down (Ctrl-C, SIGTERM) or ``until()``."""
-    import rclpy
+    """Spin in slices of ``SPIN_SLICE_S`` until the context shuts down (Ctrl-C, SIGTERM) or ``until()``.
 
+    Each slice serves every event that comes in it inside the executor (``spin_until_future_complete``
+    on a future that never completes), instead of one ``spin_once`` -- and one round of this Python
+    loop, the context check and ``until()`` -- per message. The price: ``until()`` and a shutdown are
+    seen within a slice.
+    """
+    import rclpy
+    from rclpy.task import Future
+
+    never = Future()
     while rclpy.ok(context=context) and not (until is not None and until()):
-        executor.spin_once(timeout_sec=0.1)
+        executor.spin_until_future_complete(never, timeout_sec=SPIN_SLICE_S)
+
+
+#: Longest wall time between two checks of the context and ``until()`` in :func:`spin_until_shutdown`.
+SPIN_SLICE_S = 0.1
 
 
 def check_parameter_files(argv) -> None:
@@ -157,9 +183,11 @@ def run_node(name: str, factory: Callable, args=None, exit_code: Callable | None
     from rclpy.executors import ExternalShutdownException
 
     from ..errors import ConfigError
+    from .transport import apply_rig_transport
 
     try:
         check_parameter_files(sys.argv if args is None else args)
+        apply_rig_transport()
         rclpy.init(args=args)
     except ConfigError as err:
         print(f"[{name}] error: {err}", file=sys.stderr)
@@ -174,6 +202,7 @@ def run_node(name: str, factory: Callable, args=None, exit_code: Callable | None
         node = factory()
         executor = make_executor()
         executor.add_node(node)
+        freeze_startup_objects()
 
         def finished() -> bool:
             fatal = getattr(node, "fatal_error", None)
