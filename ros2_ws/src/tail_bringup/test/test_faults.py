@@ -77,11 +77,11 @@ def _stall_once(node, at_ns: int, seconds: float) -> dict:
     state = {"stalled": False}
     answer = node._answer
 
-    def slow(msg, stamp_ns):
+    def slow(stamp_ns, strain_ue):
         if stamp_ns == at_ns and not state["stalled"]:
             state["stalled"] = True
             time.sleep(seconds)  # (what a loaded machine does to a process: nothing of it runs)
-        return answer(msg, stamp_ns)
+        return answer(stamp_ns, strain_ue)
 
     node._answer = slow
     return state
