@@ -27,6 +27,15 @@ After a crash the reader sees the closed segments listed in metadata.yaml:
 ``BagInfo.complete`` is False (the recording never reached its clean stop)
 and ``BagInfo.partial_files`` names the unclosed segment left under
 ``.open/``, which is not read.
+
+Integrity: the writer records a CRC-32 of every closed segment (rosbags
+writes no MCAP chunk CRCs, and a damaged chunk reads as a silently shorter
+file); :func:`bag_info` checks each segment against it and lists the ones
+that differ or are missing (``BagInfo.corrupt_files``: the bag is then not
+``complete``). :func:`read_bag` also checks the sample index: every sample
+instant of the rig's sample period between the first and the last must be
+there, and each missing run is a gap (``BagData.gaps``, rig-time ranges in
+ns; a bag with gaps is not ``BagData.complete``).
 """
 
 from __future__ import annotations
@@ -45,6 +54,7 @@ import numpy as np
 import yaml
 from rosbags.rosbag2 import Reader, ReaderError
 
+from tail_common.cdr import CdrError, accel_stamped_layout, joint_state_layout
 from tail_common.errors import BagError, ConfigError
 from tail_common.parameters import TAILS
 from tail_common.run_record import RunRecord
@@ -52,7 +62,7 @@ from tail_common.segments import decode
 from tail_common.topics import BASE_ACCEL_TOPIC, SEGMENTS_TOPIC, command_topic, strain_topic
 
 from .metadata import EXPERIMENT_KEY, decode_metadata
-from .writer import OPEN_DIR, RECORDING_KEY, typestore
+from .writer import OPEN_DIR, RECORDING_KEY, file_crc32, typestore
 
 
 def _memoize_mcap_qos() -> None:
@@ -80,7 +90,7 @@ def _memoize_mcap_qos() -> None:
 _memoize_mcap_qos()
 
 __all__ = ["TopicInfo", "BagInfo", "BagData", "ParameterChange", "bag_info", "iter_messages", "read_bag",
-           "parameter_changes", "decode_joint_states", "decode_accel_z", "describe"]
+           "parameter_changes", "decode_joint_states", "decode_accel_z", "describe", "sample_gaps"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,11 +118,13 @@ class BagInfo:
     recording: dict | None
     metadata: dict | None
     partial_files: tuple
+    #: Closed segments whose bytes differ from the CRC the writer recorded, or that are missing, with why.
+    corrupt_files: tuple = ()
 
     @property
     def complete(self) -> bool:
-        """True if the recording was stopped cleanly (False after a crash, or for a foreign bag)."""
-        return bool(self.recording) and self.recording.get("state") == "closed"
+        """True if the recording stopped cleanly and every segment is intact (not after a crash or damage)."""
+        return bool(self.recording) and self.recording.get("state") == "closed" and not self.corrupt_files
 
 
 def _first_line(err: BaseException) -> str:
@@ -128,12 +140,12 @@ def bag_info(path: str | pathlib.Path) -> BagInfo:
     if not path.is_dir() or not (path / "metadata.yaml").is_file():
         raise BagError(f"bag {path} is not a rosbag2 bag (no metadata.yaml)")
     try:
-        doc = yaml.safe_load((path / "metadata.yaml").read_text())
+        doc = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))
         info = doc["rosbag2_bagfile_information"]
         custom = info.get("custom_data") or {}
         recording = json.loads(custom[RECORDING_KEY]) if RECORDING_KEY in custom else None
         metadata = decode_metadata(custom.get(EXPERIMENT_KEY))
-    except (yaml.YAMLError, KeyError, TypeError, ValueError) as err:
+    except (yaml.YAMLError, KeyError, TypeError, ValueError, RecursionError) as err:  # (UnicodeDecodeError too)
         raise BagError(f"bag {path}: metadata.yaml is corrupt ({_first_line(err)})") from None
     try:
         with Reader(path) as reader:
@@ -147,7 +159,20 @@ def bag_info(path: str | pathlib.Path) -> BagInfo:
     files = tuple(path / pathlib.PurePath(p).name for p in info.get("relative_file_paths", []))
     partial = tuple(sorted((path / OPEN_DIR).glob("*/*.mcap"))) if (path / OPEN_DIR).is_dir() else ()
     return BagInfo(path, topics, files, start if count else 0, max(duration - 1, 0) if count else 0, count,
-                   str(info.get("ros_distro", "")), recording, metadata, partial)
+                   str(info.get("ros_distro", "")), recording, metadata, partial, _corrupt_files(files, recording))
+
+
+def _corrupt_files(files: tuple, recording: dict | None) -> tuple:
+    """``(file, reason)`` of every listed segment that is missing or differs from its recorded CRC-32."""
+    crcs = (recording or {}).get("segment_crc32") or {}
+    out = []
+    for file in files:
+        expected = crcs.get(file.name)
+        if not file.is_file():
+            out.append((file, "missing"))
+        elif expected is not None and file_crc32(file) != expected:
+            out.append((file, f"CRC-32 mismatch (recorded {expected})"))
+    return tuple(out)
 
 
 def iter_messages(bag: str | pathlib.Path | BagInfo, topics: Iterable[str] | None = None,
@@ -169,55 +194,6 @@ def iter_messages(bag: str | pathlib.Path | BagInfo, topics: Iterable[str] | Non
 
 
 # -- decoding CDR without deserializing every message ---------------------------------------------
-def _align(offset: int, size: int) -> int:
-    """CDR alignment, counted from the end of the 4-byte encapsulation header."""
-    return 4 + (offset - 4 + size - 1) // size * size
-
-
-def _joint_state_layout(data: bytes) -> tuple[str, dict, list]:
-    """Offsets of a JointState's stamp and first position/velocity/effort element, and its structure.
-
-    The structure is the byte ranges that fix the layout (string lengths and
-    contents, array lengths); padding and the bytes some middlewares leave
-    after the payload are not part of it.
-    """
-    e = "<" if data[1] == 1 else ">"
-    (n,) = struct.unpack_from(e + "I", data, 12)
-    structure = [(12, 16 + n)]
-    o = _align(16 + n, 4)
-    (count,) = struct.unpack_from(e + "I", data, o)
-    structure.append((o, o + 4))
-    o += 4
-    for _ in range(count):
-        o = _align(o, 4)
-        (n,) = struct.unpack_from(e + "I", data, o)
-        structure.append((o, o + 4 + n))
-        o += 4 + n
-    fields = {"sec": (4, "i4"), "nanosec": (8, "u4")}
-    for name in ("position", "velocity", "effort"):
-        o = _align(o, 4)
-        (count,) = struct.unpack_from(e + "I", data, o)
-        structure.append((o, o + 4))
-        o += 4
-        if count:
-            o = _align(o, 8)
-            fields[name] = (o, "f8")
-            o += 8 * count
-    if o > len(data):
-        raise struct.error(f"JointState of {len(data)} bytes is shorter than its fields ({o})")
-    return e, fields, structure
-
-
-def _accel_stamped_layout(data: bytes) -> tuple[str, dict, list]:
-    """Offsets of an AccelStamped's stamp and ``accel.linear.z``, and its structure (the frame id)."""
-    e = "<" if data[1] == 1 else ">"
-    (n,) = struct.unpack_from(e + "I", data, 12)
-    o = _align(16 + n, 8)
-    if o + 48 > len(data):
-        raise struct.error(f"AccelStamped of {len(data)} bytes is shorter than its fields ({o + 48})")
-    return e, {"sec": (4, "i4"), "nanosec": (8, "u4"), "accel_z": (o + 16, "f8")}, [(12, 16 + n)]
-
-
 def _decode_fixed(datas: list[bytes], layout, names: tuple[str, ...]) -> tuple[np.ndarray, dict]:
     """Stamps (ns) and the named float fields (NaN where absent) of messages of one type."""
     n = len(datas)
@@ -256,13 +232,13 @@ def _decode_fixed(datas: list[bytes], layout, names: tuple[str, ...]) -> tuple[n
 
 def decode_joint_states(datas: list[bytes]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(stamp_ns, position[0], effort[0])`` of serialized JointState messages (NaN where an array is empty)."""
-    stamps, values = _decode_fixed(datas, _joint_state_layout, ("position", "effort"))
+    stamps, values = _decode_fixed(datas, joint_state_layout, ("position", "effort"))
     return stamps, values["position"], values["effort"]
 
 
 def decode_accel_z(datas: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
     """``(stamp_ns, accel.linear.z)`` of serialized AccelStamped messages."""
-    stamps, values = _decode_fixed(datas, _accel_stamped_layout, ("accel_z",))
+    stamps, values = _decode_fixed(datas, accel_stamped_layout, ("accel_z",))
     return stamps, values["accel_z"]
 
 
@@ -285,6 +261,13 @@ class BagData(RunRecord):
 
     info: BagInfo
     segments: tuple
+    #: Missing sample instants, as (first missing, last missing) rig-time ranges in ns (inclusive).
+    gaps: tuple = ()
+
+    @property
+    def complete(self) -> bool:
+        """True if the recording stopped cleanly, every segment is intact and no sample is missing."""
+        return self.info.complete and not self.gaps
 
     @property
     def metadata(self) -> dict | None:
@@ -326,7 +309,7 @@ def read_bag(path: str | pathlib.Path) -> BagData:
         columns = {t: decode_joint_states(raw[strain[t]]) for t in TAILS}
         accel_stamps, accel = decode_accel_z(raw[BASE_ACCEL_TOPIC])
         commands = {t: decode_joint_states(raw[command[t]]) for t in TAILS}
-    except struct.error as err:
+    except (struct.error, CdrError) as err:
         raise BagError(f"bag {info.path}: a rig message is malformed ({_first_line(err)})") from None
     # Sorted unique stamps of each topic and the index of each one's first message.
     firsts = {t: np.unique(columns[t][0], return_index=True) for t in TAILS}
@@ -349,15 +332,32 @@ def read_bag(path: str | pathlib.Path) -> BagData:
             voltage[hit, i] = effort[first[pos[hit]]]
     segments = {}
     store = typestore()
+    session = ((info.metadata or {}).get("rig_description") or {}).get("session_id")
     for data in raw[SEGMENTS_TOPIC]:
         try:
             seg = decode(store.deserialize_cdr(data, "std_msgs/msg/String").data)
         except ConfigError as err:
             raise BagError(f"bag {info.path}: a recorded excitation segment is invalid ({err})") from None
-        segments.setdefault(seg.index, seg)
+        if session is None or seg.session_id == session:  # (another graph's segments on the domain: not this run's)
+            segments.setdefault(seg.index, seg)
     return BagData(t_ns=t_ns, strain_ue=strain_ue, excitation_force_ue_per_s2=force,
                    base_accel_m_s2=at(accel_unique, accel_first, accel), voltage_v=voltage, info=info,
-                   segments=tuple(segments[i] for i in sorted(segments)))
+                   segments=tuple(segments[i] for i in sorted(segments)), gaps=sample_gaps(t_ns, _period_ns(info)))
+
+
+def _period_ns(info: BagInfo) -> int | None:
+    """The rig's sample period from the recorded rig description (None for a bag without one)."""
+    rate = ((info.metadata or {}).get("rig_description") or {}).get("sample_rate_hz")
+    return int(round(1e9 / rate)) if isinstance(rate, (int, float)) and rate > 0 else None
+
+
+def sample_gaps(t_ns: np.ndarray, period_ns: int | None) -> tuple:
+    """Runs of missing sample instants between the first and the last: ((first, last) ns, ...) inclusive."""
+    if period_ns is None or len(t_ns) < 2:
+        return ()
+    steps = np.diff(t_ns)
+    where = np.flatnonzero(steps != period_ns)
+    return tuple((int(t_ns[i] + period_ns), int(t_ns[i + 1] - period_ns)) for i in where if steps[i] > period_ns)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -400,8 +400,9 @@ def describe(info: BagInfo) -> str:
         + (f", {len(info.partial_files)} unclosed (not read): {', '.join(str(p) for p in info.partial_files)}"
            if info.partial_files else ""),
         f"state:      {rec.get('state', 'unknown (not written by bag_recorder)')}"
-        + ("" if info.complete or not rec
+        + ("" if info.complete or not rec or info.corrupt_files
            else " -- the recording did not stop cleanly; the closed segments are complete"),
+        *(f"CORRUPT:    {file.name}: {why} -- the bag is not complete" for file, why in info.corrupt_files),
         f"duration:   {info.duration_ns * 1e-9:.6f} s from {info.start_ns * 1e-9:.6f} s",
         f"messages:   {info.message_count}"
         + (f" ({rec['dropped']} dropped by the recorder)" if rec.get("dropped") else ""),

@@ -29,6 +29,13 @@
   closes the bag. A second signal skips the wait. rclpy's own signal
   handling is disabled for this (it would shut the context down before the
   delivered messages are taken).
+* Pacing (``acknowledge_samples``): every ``ack_every_samples`` samples (and on
+  a 20 ms timer) the recorder publishes on ``/rig/sample_ack`` the newest
+  sample instant it has taken on every sample topic (both strains and the base
+  accelerometer), while its writer queue holds fewer than
+  ``ACK_QUEUE_LIMIT`` messages; a lockstep plant with ``pacing_subscribers``
+  never runs more than its window ahead of it -- back-pressure for runs with
+  no controller in the loop, which would otherwise outrun the recorder.
 * ``~/status`` (std_srvs/Trigger) answers with the counters as JSON:
   received (in all and per topic), written, dropped, queue depth, closed
   segments, messages in the open segment, whether a segment is being closed,
@@ -44,7 +51,6 @@ import datetime
 import functools
 import importlib
 import json
-import pathlib
 import signal
 import sys
 import threading
@@ -52,23 +58,26 @@ import time
 from typing import Any, Mapping
 
 import rclpy
-import yaml
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import QoSProfile, qos_profile_parameter_events
 from rclpy.signals import SignalHandlerOptions
-from std_msgs.msg import String
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
+from tail_common.cdr import HeaderEncoder, decode_stamp
 from tail_common.config import param, to_mapping, validate
 from tail_common.errors import BagError, ConfigError
+from tail_common.files import load_yaml_file
 from tail_common.json_documents import decode_document
 from tail_common.parameters import TAILS
 from tail_common.ros.description import subscribe_rig_description
-from tail_common.ros.node_main import make_executor
-from tail_common.ros.parameters import config_from_node, declare_config
+from tail_common.ros.node_main import freeze_startup_objects, make_executor
+from tail_common.ros.parameters import config_from_node, declare_config, refuse_undeclared_overrides
+from tail_common.ros.transport import apply_rig_transport
 from tail_common.ros.qos import LATCHED_QOS, LOCKSTEP_QOS
 from tail_common.topics import (
     BASE_ACCEL_TOPIC,
@@ -78,6 +87,7 @@ from tail_common.topics import (
     PROGRAM_TOPIC,
     PROGRESS_TOPIC,
     RIG_DESCRIPTION_TOPIC,
+    SAMPLE_ACK_TOPIC,
     SEGMENTS_TOPIC,
     command_topic,
     power_topic,
@@ -87,6 +97,9 @@ from tail_common.topics import (
 from .metadata import EXPERIMENT_KEY, encode_metadata, experiment_metadata, package_versions, source_revision
 from .qos import offered_profile, subscription_qos
 from .writer import TIMESTAMP_MODES, BagWriter, WriterStats
+
+#: Sample acknowledgements wait while the writer thread has this many messages still to write.
+ACK_QUEUE_LIMIT = 50_000
 
 __all__ = ["RecorderSettings", "BagRecorderNode", "rig_topics", "message_class", "node_parameters", "spin_until_quiet",
            "main"]
@@ -134,6 +147,9 @@ class RecorderSettings:
     drain_timeout_s: float = param(10.0, description="on a clean stop, wait at most this long for messages "
                                    "published before it", unit="s", ge=0.0)
     ros_distro: str = param("jazzy", description="ros_distro written to metadata.yaml")
+    acknowledge_samples: bool = param(False, description="publish /rig/sample_ack: the newest sample taken on every "
+                                      "sample topic, so that a plant paced by it never outruns the recorder")
+    ack_every_samples: int = param(100, description="acknowledge after this many samples (and every 20 ms)", ge=1)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -198,6 +214,7 @@ class BagRecorderNode(Node):
         super().__init__("bag_recorder", **kwargs)
         declare_config(self, "", RecorderSettings(), read_only=True)
         self.settings: RecorderSettings = config_from_node(self, "", RecorderSettings)
+        refuse_undeclared_overrides(self)  # (before anything is created on disk)
         s = self.settings
         self._experiment = _load_experiment_file(s.experiment_file) if s.experiment_file else None
         self._program: Mapping | None = None
@@ -233,6 +250,19 @@ class BagRecorderNode(Node):
         self.create_service(Trigger, "~/status", self._on_status)
         self._discover_topics()
         self.create_timer(s.discovery_period_s, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # A write failure (a full disk) is reported at once, not at the stop: ERROR on /diagnostics and in the
+        # log, and the recorder stops (its main exits with the error, code 1; record_run stops the run).
+        self.write_error: str | None = None
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(0.1, self._check_writer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._sample_topics = (*(strain_topic(t) for t in TAILS), BASE_ACCEL_TOPIC)
+        self._taken_ns: dict[str, int] = {}  # sample topic -> newest stamp taken
+        self._acked_ns = -1
+        self._since_ack = 0
+        if s.acknowledge_samples:
+            self._ack_pub = self.create_publisher(Header, SAMPLE_ACK_TOPIC, LOCKSTEP_QOS)
+            self._ack_encoder = HeaderEncoder(self.get_fully_qualified_name())
+            self.create_timer(0.02, self._acknowledge, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"recording into {self.path} "
                                f"({'all topics' if s.all_topics else f'{len(s.topics)} topics'}, "
                                f"{s.segment_duration_s:g} s segments, {s.timestamps} timestamps)")
@@ -347,6 +377,22 @@ class BagRecorderNode(Node):
             self.writer.put(tid, data)
         else:
             self.writer.put(tid, data, self._receive_clock.now().nanoseconds)
+        if self.settings.acknowledge_samples and topic in self._sample_topics:
+            self._taken_ns[topic] = max(self._taken_ns.get(topic, -1), decode_stamp(data))
+            if topic == BASE_ACCEL_TOPIC:
+                self._since_ack += 1
+                if self._since_ack >= self.settings.ack_every_samples:
+                    self._acknowledge()
+
+    def _acknowledge(self) -> None:
+        """Publish the newest sample taken on every sample topic, if it advanced and the writer keeps up."""
+        if len(self._taken_ns) < len(self._sample_topics) or self._closing:
+            return
+        newest = min(self._taken_ns.values())
+        if newest > self._acked_ns and self.writer.queue_depth < ACK_QUEUE_LIMIT:
+            self._ack_pub.publish(self._ack_encoder.encode(newest))
+            self._acked_ns = newest
+            self._since_ack = 0
 
     def drain(self, stop_wall_ns: int, quiet_s: float, timeout_s: float, interrupted=lambda: False) -> None:
         """Take, directly from the subscriptions, everything published before wall time ``stop_wall_ns``.
@@ -389,6 +435,17 @@ class BagRecorderNode(Node):
             + (f"; gave up waiting for {', '.join(missing)}" if missing else ""))
 
     # -- stopping -------------------------------------------------------------------------------
+    def _check_writer(self) -> None:
+        if self.write_error is not None or self.writer.error is None:
+            return
+        self.write_error = f"cannot write bag {self.path}: {self.writer.error}"
+        self.get_logger().error(f"{self.write_error}; recording stopped (every message from now on is lost)")
+        status = DiagnosticStatus(level=DiagnosticStatus.ERROR, name="bag_recorder: writer",
+                                  message=self.write_error[:200], hardware_id="bag_recorder",
+                                  values=[KeyValue(key=k, value=str(v))
+                                          for k, v in dataclasses.asdict(self.writer.stats()).items()])
+        self._diag_pub.publish(DiagnosticArray(status=[status]))
+
     def _on_stop(self, request, response):
         self.stop_requested = True
         self.stop_wall_ns = time.time_ns()
@@ -432,19 +489,18 @@ class BagRecorderNode(Node):
     def destroy_node(self) -> None:
         try:
             if not self._closing:
-                self.close()
+                try:
+                    self.close()
+                except BagError:
+                    if self.writer.error is None:  # (a write failure: reported by _check_writer or the run)
+                        raise
+                    self._check_writer()
         finally:
             super().destroy_node()
 
 
 def _load_experiment_file(path: str) -> dict:
-    file = pathlib.Path(path)
-    if not file.is_file():
-        raise ConfigError(f"experiment_file {path} does not exist")
-    try:
-        return yaml.safe_load(file.read_text())
-    except yaml.YAMLError as err:
-        raise ConfigError(f"experiment_file {path} is not valid YAML ({str(err).splitlines()[0]})") from None
+    return load_yaml_file(path, "experiment_file")
 
 
 def spin_until_quiet(executor, node: BagRecorderNode, quiet_s: float, timeout_s: float) -> None:
@@ -466,6 +522,7 @@ def main(args=None) -> None:
     Like :func:`tail_common.ros.node_main.run_node`, but with its own SIGINT/SIGTERM
     handling so that a clean stop first takes what was already delivered.
     """
+    apply_rig_transport()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     signals = threading.Event()
     count = [0]
@@ -485,8 +542,11 @@ def main(args=None) -> None:
         node = BagRecorderNode()
         executor = make_executor()
         executor.add_node(node)
-        while not signals.is_set() and not node.stop_requested and rclpy.ok():
+        freeze_startup_objects()
+        while not signals.is_set() and not node.stop_requested and rclpy.ok() and node.write_error is None:
             executor.spin_once(timeout_sec=0.1)
+        if node.write_error is not None:
+            raise BagError(node.write_error)
         first = count[0]  # a further signal skips the wait
         s = node.settings
         node.drain(node.stop_wall_ns or (stop_wall_ns[0] if stop_wall_ns else time.time_ns()), s.drain_quiet_s,

@@ -166,7 +166,7 @@ def rig_graph(args: RigLaunchArguments) -> GraphSpec:
     plant["wait_for_controllers"] = "both" if len(present) == 2 else present[0] if present else "none"
     if args.record:
         plant["min_strain_subscribers"] = 1 + int(len(present) == 2)  # the recorder (and a controller) first
-    return GraphSpec(PlantSpec.from_parameters(plant), generator, controllers)
+    return GraphSpec(PlantSpec.from_parameters(plant), generator, controllers).with_session()
 
 
 def launch_nodes(args: RigLaunchArguments) -> list[NodeSpec]:
@@ -199,7 +199,7 @@ def identification_launch_nodes(args: IdentificationLaunchArguments,
     if args.model_file:
         plant["model_file"] = args.model_file
     graph = GraphSpec(PlantSpec.from_parameters(plant), GeneratorSettings(program_file=str(program_file)),
-                      {t: ControllerSpec({"law": "zero"}) for t in TAILS})
+                      {t: ControllerSpec({"law": "zero"}) for t in TAILS}).with_session()
     return [_recorder(args.bag or _default_bag(f"identification_{experiment.name}"))] + node_specs(graph)
 
 

@@ -41,6 +41,7 @@ from tail_bags.reader import read_bag
 from tail_common.access_policy import ENCLAVES
 from tail_common.config import param, validate
 from tail_common.errors import ConfigError
+from tail_common.files import check_output_dir
 from tail_common.parameters import TAILS
 from tail_common.ros.collector import SampleCollector
 from tail_common.run_record import RunRecord
@@ -130,9 +131,8 @@ class MainJobSpec:
 
 def run_main_job(spec: MainJobSpec) -> dict:
     """Run the experiment open loop, then closed loop; returns the summary also written to summary.json."""
-    out = pathlib.Path(spec.output_dir)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"output directory {out} is a file; give a directory (--output-dir)")
+    out = check_output_dir(spec.output_dir, "output directory (--output-dir)")
+    check_output_dir(spec.bag_dir, "bag directory (--bag-dir)")
     if spec.security is not None:  # (before any work: the keystore, every enclave, the middleware's plugins)
         spec.security.check(ENCLAVES)
     out.mkdir(parents=True, exist_ok=True)

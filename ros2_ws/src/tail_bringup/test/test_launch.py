@@ -46,6 +46,10 @@ def test_the_defaults_start_the_rig_with_open_loop_controllers_and_a_plant_that_
     generator = specs[2].parameters
     assert generator["amplitude_g"] == 3.0 and generator["pluck_tail"] == "right" and generator["duration_s"] == 10.0
     assert all(s.parameters["law"] == "zero" for s in specs[:2])
+    # Every node is bound to the plant's session: a second rig on the domain is not theirs (issue 18).
+    session = plant.parameters["session_id"]
+    assert session and all(s.parameters["session_id"] == session for s in specs[:3])
+    assert launch_nodes(args)[-1].parameters["session_id"] != session  # a new session per launch
 
 
 def test_a_run_until_stopped_does_not_end_the_launch_and_recording_starts_the_recorder_first():

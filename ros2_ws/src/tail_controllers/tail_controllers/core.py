@@ -48,6 +48,7 @@ from .laws import ControlledTail, LawInput, make_law
 from .power import PowerMeter
 from .safety import ActuatorSafety
 from .settings import (
+    VELOCITY_METHODS,
     ControllerSettings,
     ControllerSetup,
     default_settings,
@@ -122,13 +123,23 @@ class TailControllerCore:
         built (a neural weight file is read and checked; for the running law,
         a probe of the same law checks the new gains), and so are a changed
         velocity estimator and tracker (their corners against the Nyquist
-        frequency, the observer's bandwidth). A node calls this when a
+        frequency, the observer's bandwidth). Changed values of an estimator
+        or a law that is not running are probed too (the other velocity
+        method, the neural settings), so that a value the controller could
+        never run with is refused when it is set, not when it is used. A node calls this when a
         parameter change is proposed and :meth:`apply` once it is accepted.
         """
         law = make_law(settings.law, self.model, settings)  # (for the running law: a probe, discarded)
         changes_law = settings.law != self.settings.law
-        estimator = (make_velocity_estimator(settings.velocity, self.sampling, self.setup.actuator_gain_ue_per_s2_v)
-                     if settings.velocity != self.settings.velocity else None)
+        if settings.neural != self.settings.neural and settings.law != "neural":
+            make_law("neural", self.model, settings)  # a probe: a weight file the law could never run with
+        estimator = None
+        if settings.velocity != self.settings.velocity:
+            gain = self.setup.actuator_gain_ue_per_s2_v
+            estimator = make_velocity_estimator(settings.velocity, self.sampling, gain)
+            for method in VELOCITY_METHODS:  # a probe: the other method's values must be usable at this rate too
+                if method != settings.velocity.method:
+                    make_velocity_estimator(dataclasses.replace(settings.velocity, method=method), self.sampling, gain)
         tracker = (ZeroCrossingTracker(settings.tracker, self.sample_rate_hz)
                    if settings.tracker != self.settings.tracker else None)
         return Reconfiguration(settings, law if changes_law else None, estimator, tracker)
@@ -228,7 +239,8 @@ class TailControllerCore:
         else:
             if t_ns - self._last_t_ns != self.period_ns:
                 self.irregular_intervals += 1
-            interval_s = (t_ns - self._last_t_ns) * 1e-9
+            # (a sequence that starts again earlier -- the node re-acquiring after a watchdog trip -- counts one period)
+            interval_s = (t_ns - self._last_t_ns) * 1e-9 if t_ns > self._last_t_ns else self.period_s
         while self._events and self._events[0].t_ns <= t_ns:
             self._apply(self._events.popleft())
         valid = self.safety.strain_is_valid(strain_ue)
@@ -258,7 +270,9 @@ class TailControllerCore:
         else:
             self._gate = max(0.0, self._gate - ramp)
         self.law_voltage_v = out
-        voltage = self.safety.limit(out * self._gate if valid else 0.0, interval_s)
+        # The slew step is per command (one sample of the rig), never per stamp difference: a gap in the
+        # stamps does not let the command jump (safety.py).
+        voltage = self.safety.limit(out * self._gate if valid else 0.0, interval_s, min(interval_s, self.period_s))
         self.power.update(voltage, interval_s)
         self.samples += 1
         if abs(voltage) > self.peak_voltage_v:
@@ -266,8 +280,18 @@ class TailControllerCore:
         return voltage
 
     def watchdog_trip(self) -> None:
-        """Strain stopped arriving and the actuator was driven to 0 V."""
+        """Strain stopped arriving: counted; the way to 0 V is :meth:`watchdog_ramp`."""
         self.safety.trip()
+
+    def watchdog_ramp(self) -> float:
+        """The next command (V) of the way to 0 V while no strain arrives: one slew step of one sample period.
+
+        The law's state is kept; when strain returns, :meth:`step` limits the
+        law's command from wherever the ramp got (no step in either direction).
+        """
+        voltage = self.safety.ramp_to_zero(self.period_s)
+        self.power.update(voltage, self.period_s)
+        return voltage
 
     @property
     def transferring(self) -> bool:

@@ -6,7 +6,8 @@ import sys
 import time
 from typing import Callable
 
-__all__ = ["run_node", "make_executor", "spin_until_shutdown", "wait_for_delivery", "DELIVERY_WAIT_S"]
+__all__ = ["run_node", "make_executor", "spin_until_shutdown", "wait_for_delivery", "check_parameter_files",
+           "freeze_startup_objects", "DELIVERY_WAIT_S"]
 
 
 def make_executor(context=None):
@@ -31,6 +32,20 @@ def make_executor(context=None):
     from rclpy.experimental import EventsExecutor
 
     return EventsExecutor(context=context or rclpy.get_default_context())
+
+
+def freeze_startup_objects() -> None:
+    """Move every object alive after start-up out of the garbage collector's reach (``gc.freeze``).
+
+    A node's imports (numpy, scipy, rclpy, the message classes) leave a few hundred thousand
+    tracked objects; every full collection the per-sample allocations trigger walks all of them
+    (a pause of milliseconds inside a 0.5 ms sample period). Frozen, they are never scanned again;
+    the collector keeps running for what the loop itself allocates.
+    """
+    import gc
+
+    gc.collect()
+    gc.freeze()
 
 
 #: How long a process that ends its own run waits for its reliable subscribers to acknowledge the
@@ -81,11 +96,76 @@ def _shutdown_requested(context=None, grace_s: float = SIGNAL_SHUTDOWN_GRACE_S) 
 
 
 def spin_until_shutdown(executor, context=None, until: Callable[[], bool] | None = None) -> None:
-    """Spin in short slices until the context shuts down (Ctrl-C, SIGTERM) or ``until()``."""
-    import rclpy
+    """Spin in slices of ``SPIN_SLICE_S`` until the context shuts down (Ctrl-C, SIGTERM) or ``until()``.
 
+    Each slice serves every event that comes in it inside the executor (``spin_until_future_complete``
+    on a future that never completes), instead of one ``spin_once`` -- and one round of this Python
+    loop, the context check and ``until()`` -- per message. The price: ``until()`` and a shutdown are
+    seen within a slice.
+    """
+    import rclpy
+    from rclpy.task import Future
+
+    never = Future()
     while rclpy.ok(context=context) and not (until is not None and until()):
-        executor.spin_once(timeout_sec=0.1)
+        executor.spin_until_future_complete(never, timeout_sec=SPIN_SLICE_S)
+
+
+#: Longest wall time between two checks of the context and ``until()`` in :func:`spin_until_shutdown`.
+SPIN_SLICE_S = 0.1
+
+
+def check_parameter_files(argv) -> None:
+    """Check every ``--params-file`` of ``--ros-args`` as rcl will read it; one-line ConfigError otherwise.
+
+    rcl's own refusal of a missing, non-UTF-8 or malformed file is an
+    ``RCLError`` with a multi-line message (and its own log lines); this names
+    the file and the problem first. A file must hold a mapping of node names
+    to ``ros__parameters`` mappings whose values are scalars or lists of one
+    scalar type.
+    """
+    from collections.abc import Mapping
+
+    from ..errors import ConfigError
+    from ..files import load_yaml_file
+
+    argv = list(argv or [])
+    in_ros = False
+    for i, arg in enumerate(argv):
+        if arg == "--ros-args":
+            in_ros = True
+        elif arg == "--":
+            in_ros = False
+        elif in_ros and arg == "--params-file":
+            if i + 1 >= len(argv):
+                raise ConfigError("--params-file needs a file name")
+            path = argv[i + 1]
+            doc = load_yaml_file(path, "parameter file")
+            if not isinstance(doc, Mapping) or not doc:
+                raise ConfigError(f"parameter file {path} must map node names to ros__parameters")
+            for node_name, body in doc.items():
+                if not isinstance(body, Mapping) or not isinstance(body.get("ros__parameters"), Mapping):
+                    raise ConfigError(f"parameter file {path}: {node_name!r} must hold a ros__parameters mapping")
+                _check_parameter_values(body["ros__parameters"], path, "")
+
+
+def _check_parameter_values(mapping, path: str, prefix: str) -> None:
+    from collections.abc import Mapping
+
+    from ..errors import ConfigError
+
+    for key, value in mapping.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            _check_parameter_values(value, path, f"{name}.")
+        elif isinstance(value, list):
+            kinds = {type(v) for v in value}
+            if not value or len(kinds) != 1 or not kinds <= {bool, int, float, str}:
+                raise ConfigError(f"parameter file {path}: {name} = {value!r:.80} must be a non-empty list of one type "
+                                  "(numbers, strings or booleans)")
+        elif value is None or not isinstance(value, (bool, int, float, str)):
+            raise ConfigError(f"parameter file {path}: {name} = {value!r:.80} must be a number, string, boolean or "
+                              "list")
 
 
 def run_node(name: str, factory: Callable, args=None, exit_code: Callable | None = None) -> int:
@@ -104,15 +184,21 @@ def run_node(name: str, factory: Callable, args=None, exit_code: Callable | None
 
     from ..errors import ConfigError
     from ..security import check_process_security
+    from .transport import apply_rig_transport
 
     try:  # (a bad keystore or enclave: one line here, not rcl's error from inside the node's creation)
+        check_parameter_files(sys.argv if args is None else args)
         warning = check_process_security(sys.argv if args is None else args)
+        apply_rig_transport()
+        if warning:
+            print(f"[{name}] warning: {warning}", file=sys.stderr)
+        rclpy.init(args=args)
     except ConfigError as err:
         print(f"[{name}] error: {err}", file=sys.stderr)
         return 2
-    if warning:
-        print(f"[{name}] warning: {warning}", file=sys.stderr)
-    rclpy.init(args=args)
+    except Exception as err:  # rclpy's RCLError for command-line arguments rcl refuses
+        print(f"[{name}] error: the ROS arguments were refused: {str(err).splitlines()[0][:300]}", file=sys.stderr)
+        return 2
     node = None
     executor = None
     code = [0]
@@ -120,6 +206,7 @@ def run_node(name: str, factory: Callable, args=None, exit_code: Callable | None
         node = factory()
         executor = make_executor()
         executor.add_node(node)
+        freeze_startup_objects()
 
         def finished() -> bool:
             fatal = getattr(node, "fatal_error", None)
