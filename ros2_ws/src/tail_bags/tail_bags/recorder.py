@@ -76,6 +76,7 @@ from tail_common.json_documents import decode_document
 from tail_common.parameters import TAILS
 from tail_common.ros.description import subscribe_rig_description
 from tail_common.ros.node_main import freeze_startup_objects, make_executor
+from tail_common.ros.parameter_guard import guard_parameters
 from tail_common.ros.parameters import config_from_node, declare_config, refuse_undeclared_overrides
 from tail_common.ros.transport import apply_rig_transport
 from tail_common.ros.qos import LATCHED_QOS, LOCKSTEP_QOS
@@ -246,8 +247,9 @@ class BagRecorderNode(Node):
         # What the metadata keeps of the rig and the program: the documents as their owners published them.
         self.create_subscription(String, PROGRAM_TOPIC, self._on_program, LATCHED_QOS)
         subscribe_rig_description(self, self._on_rig_description)
-        self.create_service(Trigger, "~/stop", self._on_stop)
+        stop = self.create_service(Trigger, "~/stop", self._on_stop)
         self.create_service(Trigger, "~/status", self._on_status)
+        self.parameter_audit = guard_parameters(self, [stop])  # (read-only after start; who stopped it, logged)
         self._discover_topics()
         self.create_timer(s.discovery_period_s, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
         # A write failure (a full disk) is reported at once, not at the stop: ERROR on /diagnostics and in the

@@ -85,6 +85,7 @@ from tail_common.realtime_os import configure_realtime
 from tail_common.rig_description import RigDescription, check_rate_matches
 from tail_common.ros.description import subscribe_rig_description
 from tail_common.ros.node_main import run_node
+from tail_common.ros.parameter_guard import guard_parameters
 from tail_common.ros.parameters import config_from_node, declare_config, declare_value, refuse_undeclared_overrides
 from tail_common.ros.qos import LATCHED_QOS, LOCKSTEP_QOS
 from tail_common.ros.stamps import stamp_from_ns
@@ -168,6 +169,7 @@ class TailControllerNode(Node):
         self._last_urgent = 0.0
         self._description_sub = subscribe_rig_description(self, self._on_rig_description)
         refuse_undeclared_overrides(self)
+        self.parameter_audit = guard_parameters(self)  # (rig facts read-only; who changed what, logged)
         self.get_logger().info(f"{self.tail} tail: waiting for the rig description")
         self._configure_realtime()
 
@@ -218,7 +220,7 @@ class TailControllerNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(JointState, "strain", self._on_strain, LOCKSTEP_QOS, raw=True)
         self.create_subscription(String, SEGMENTS_TOPIC, self._on_segment, LATCHED_QOS)
-        self.create_service(SetBool, "enable", self._on_enable)
+        self.parameter_audit.audit(self.create_service(SetBool, "enable", self._on_enable))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(min(0.05, self.setup.safety.watchdog_timeout_s / 10.0), self._tick, clock=steady)
         self.create_timer(self.setup.diagnostics_period_s, self._publish_diagnostics, clock=steady)

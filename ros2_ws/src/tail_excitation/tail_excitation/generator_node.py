@@ -34,6 +34,7 @@ from std_msgs.msg import String
 from tail_common.json_documents import encode_document
 from tail_common.ros.description import subscribe_rig_description
 from tail_common.ros.node_main import run_node
+from tail_common.ros.parameter_guard import guard_parameters
 from tail_common.ros.parameters import config_from_node, declare_config, declare_value, refuse_undeclared_overrides
 from tail_common.ros.qos import LATCHED_QOS
 from tail_common.ros.stamps import ns_from_stamp
@@ -82,6 +83,7 @@ class ExcitationGeneratorNode(Node):
                 self._hold_timer = self.create_timer(0.05, self._check_hold,
                                                      clock=Clock(clock_type=ClockType.STEADY_TIME))
         refuse_undeclared_overrides(self)
+        self.parameter_audit = guard_parameters(self)  # (read-only after start; who tried, logged)
         duration = self.program.duration_s
         self.get_logger().info(
             f"program: {self.program.step_count()} step(s), {self.program.output} output, "

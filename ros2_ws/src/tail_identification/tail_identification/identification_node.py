@@ -45,6 +45,7 @@ from tail_common.ros.collector import SampleCollector
 from tail_common.ros.description import subscribe_rig_description
 from tail_common.ros.node_main import run_node
 from tail_common.files import check_output_file
+from tail_common.ros.parameter_guard import guard_parameters
 from tail_common.ros.parameters import config_from_node, declare_config, refuse_undeclared_overrides
 from tail_common.ros.qos import LATCHED_QOS
 from tail_common.segments import decode
@@ -100,7 +101,8 @@ class IdentificationNode(SampleCollector):
         self._publisher = self.create_publisher(String, IDENTIFICATION_RESULT_TOPIC, LATCHED_QOS)
         self.create_subscription(String, SEGMENTS_TOPIC, self._on_segment, LATCHED_QOS)
         self.create_subscription(String, PROGRESS_TOPIC, self._on_progress, LATCHED_QOS)
-        self.create_service(Trigger, IDENTIFY_SERVICE, self._on_identify)
+        identify = self.create_service(Trigger, IDENTIFY_SERVICE, self._on_identify)
+        self.parameter_audit = guard_parameters(self, [identify])  # (read-only after start; callers logged)
         self.create_timer(POLL_PERIOD_S, self._finish_run)
         self.bag_paths = [p.strip() for p in self.settings.bags.split(",") if p.strip()]
         source = f"bags {', '.join(self.bag_paths)}" if self.bag_paths else "live runs"

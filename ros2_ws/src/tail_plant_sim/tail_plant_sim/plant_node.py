@@ -81,6 +81,7 @@ from tail_common.realtime import LoopAccount, SampleClock
 from tail_common.realtime_os import configure_realtime
 from tail_common.ros.description import publish_rig_description, subscribe_rig_description
 from tail_common.ros.node_main import run_node
+from tail_common.ros.parameter_guard import guard_parameters
 from tail_common.ros.parameters import config_from_node, declare_config, declare_value, refuse_undeclared_overrides
 from tail_common.ros.qos import LATCHED_QOS, LOCKSTEP_QOS
 from tail_common.ros.stamps import stamp_from_ns
@@ -186,6 +187,7 @@ class PlantSimulatorNode(Node):
             self._configure_realtime()
         self._startup_deadline = self._wall() + self.settings.startup_timeout_s
         refuse_undeclared_overrides(self)
+        self.parameter_audit = guard_parameters(self)  # (every parameter a rig fact: read-only after start)
         self.get_logger().info(
             f"{self.settings.mode} at {self.rig_config.sample_rate_hz:g} Hz; waiting for controllers "
             f"{', '.join(self.settings.awaited_tails) or 'none'}"
