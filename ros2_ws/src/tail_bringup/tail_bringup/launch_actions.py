@@ -26,7 +26,8 @@ def launch_description(kind: type, nodes: Callable, defaults: dict[str, str] | N
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
-    from .launch_arguments import END_OF_RUN_PROCESS, arguments_from_strings, declared_arguments, launch_security
+    from .launch_arguments import (END_OF_RUN_PROCESS, arguments_from_strings, declared_arguments, launch_node_options,
+                                   launch_security)
 
     declared = declared_arguments(kind)
 
@@ -37,10 +38,7 @@ def launch_description(kind: type, nodes: Callable, defaults: dict[str, str] | N
         security = launch_security(arguments, specs)  # (each node in its enclave; None: security off)
         actions = []
         for spec in specs:
-            secure = {} if security is None else {"ros_arguments": security.ros_arguments(spec.enclave),
-                                                  "additional_env": security.environment({})}
-            node = Node(package=spec.package, executable=spec.executable, namespace=spec.namespace, output="screen",
-                        parameters=[{**spec.parameters, "use_sim_time": spec.use_sim_time}], **secure)
+            node = Node(output="screen", **launch_node_options(spec, security))
             actions.append(node)
             if spec.name == END_OF_RUN_PROCESS:
                 actions.append(RegisterEventHandler(OnProcessExit(

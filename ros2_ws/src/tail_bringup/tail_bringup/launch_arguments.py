@@ -38,7 +38,8 @@ from .graph import NodeSpec, node_specs
 from .graph_spec import ControllerSpec, GraphSpec, PlantSpec
 
 __all__ = ["RigLaunchArguments", "IdentificationLaunchArguments", "END_OF_RUN_PROCESS", "declared_arguments",
-           "arguments_from_strings", "launch_nodes", "identification_launch_nodes", "launch_security"]
+           "arguments_from_strings", "launch_nodes", "identification_launch_nodes", "launch_security",
+           "launch_node_options"]
 
 #: The process whose exit ends a launch.
 END_OF_RUN_PROCESS = "plant_simulator"
@@ -216,3 +217,17 @@ def launch_security(args, nodes: list[NodeSpec]):
     security = Security(pathlib.Path(args.keystore))
     security.check([node.enclave for node in nodes])
     return security
+
+
+def launch_node_options(spec: NodeSpec, security=None) -> dict[str, Any]:
+    """The keyword arguments of the ``launch_ros`` ``Node`` that starts ``spec`` (in its enclave with ``security``).
+
+    With security: ``ros_arguments`` ``--enclave <the node's enclave>`` and ``additional_env`` the
+    ``ROS_SECURITY_*`` variables (:meth:`tail_security.bringup.Security.environment`); what a
+    :class:`~tail_bringup.graph.ProcessGraph` passes each process too.
+    """
+    options: dict[str, Any] = {"package": spec.package, "executable": spec.executable, "namespace": spec.namespace,
+                               "parameters": [{**spec.parameters, "use_sim_time": spec.use_sim_time}]}
+    if security is not None:
+        options.update(ros_arguments=security.ros_arguments(spec.enclave), additional_env=security.environment({}))
+    return options

@@ -410,7 +410,7 @@ def wait_for_recorder(node, executor, process: subprocess.Popen, timeout_s: floa
 
 @contextlib.contextmanager
 def _environment(env: Mapping[str, str] | None):
-    """This process's environment replaced by ``env`` inside the block (None: unchanged)."""
+    """Replace this process's environment by ``env`` inside the block (None: leave it)."""
     if env is None:
         yield
         return

@@ -62,4 +62,3 @@ class Security:
     def ros_arguments(enclave: str) -> list[str]:
         """The ``--ros-args`` items that put a process in ``enclave``."""
         return ["--enclave", enclave]
-

@@ -77,6 +77,7 @@ def verify_smime(signed: pathlib.Path | str, ca_cert: pathlib.Path | str) -> byt
         raise KeystoreError(f"the signature of {signed} does not verify against {ca_cert}: {first}")
     return done.stdout
 
+
 def _certificate(subject: str, key, issuer: x509.Certificate | None, issuer_key, not_before: datetime.datetime,
                  not_after: datetime.datetime) -> x509.Certificate:
     name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, subject)])

@@ -87,8 +87,8 @@ def test_every_certificate_chains_to_the_ca_and_no_other(keystore, tmp_path):
 
 
 @needs_openssl
-def test_governance_and_permissions_are_signed_by_the_permissions_ca_and_a_changed_byte_breaks_them(keystore,
-                                                                                                      tmp_path):
+def test_governance_and_permissions_are_signed_by_the_permissions_ca_and_a_changed_byte_breaks_them(
+        keystore, tmp_path):
     ca = keystore / "public" / "permissions_ca.cert.pem"
     governance = _verified_content(keystore / "enclaves" / "governance.p7s", ca)
     assert governance == (keystore / "enclaves" / "governance.xml").read_bytes()

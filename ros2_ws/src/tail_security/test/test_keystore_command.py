@@ -23,7 +23,8 @@ def test_create_then_check_and_list_accept_the_new_keystore(tmp_path):
     code, out, err = _run("create", str(tmp_path / "ks"), "--domain-id", "12", "--days", "30")
     assert code == 0 and not err, err
     assert out[0].startswith(f"created keystore {tmp_path / 'ks'}: 8 enclaves") and "valid 30 days" in out[0]
-    assert _run("check", str(tmp_path / "ks"))[:2] == (0, [f"keystore {tmp_path / 'ks'}: ok (8 enclaves checked)"])
+    checked = f"keystore {tmp_path / 'ks'}: ok (8 enclaves checked; 9 signed documents verified with openssl)"
+    assert _run("check", str(tmp_path / "ks"))[:2] == (0, [checked])
     code, listing, _ = _run("list", str(tmp_path / "ks"))
     assert code == 0 and "/tail_rig/right_controller" in listing and len(listing) == 8
     # Nothing is overwritten.
@@ -62,13 +63,23 @@ def _swapped_certificate(ks, tmp_path):
     return "the certificate in enclave /tail_rig/operator of"
 
 
+def _forged_permissions(ks, tmp_path):
+    if shutil.which("openssl") is None:
+        pytest.skip("no openssl on the PATH: tail_keystore check cannot verify signatures here")
+    path = ks / "enclaves" / "tail_rig" / "monitor" / "permissions.p7s"
+    signed = path.read_bytes()
+    os.remove(path)  # (a copy of the keystore: its files are not the session keystore's)
+    path.write_bytes(signed.replace(b"<default>DENY</default>", b"<default>ALLOW</default>"))
+    return f"the signature of {path} does not verify against"
+
+
 def _not_a_keystore(ks, tmp_path):
     os.remove(ks / "enclaves" / "governance.p7s")
     return "is not a keystore: enclaves/governance.p7s is missing"
 
 
 @pytest.mark.parametrize("damage", [_missing_enclave, _missing_file, _foreign_certificate, _swapped_certificate,
-                                    _not_a_keystore])
+                                    _forged_permissions, _not_a_keystore])
 def test_a_damaged_keystore_is_refused_in_one_line_naming_what_is_wrong(keystore, tmp_path, damage):
     ks = _copy(keystore, tmp_path)
     expected = damage(ks, tmp_path)

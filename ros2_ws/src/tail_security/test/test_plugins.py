@@ -38,8 +38,8 @@ def _security_symbols(library: str) -> int:
     return sum("8security" in line for line in listing.stdout.splitlines())  # (the mangled namespace)
 
 
-def test_the_pypi_fast_dds_lacks_the_security_plugins_and_rcl_refuses_an_enclave_with_that_reason(keystore,
-                                                                                                    ros_env):
+def test_the_pypi_fast_dds_lacks_the_security_plugins_and_rcl_refuses_an_enclave_with_that_reason(
+        keystore, ros_env):
     support = security_support()
     fastdds = loaded_library_path("libfastrtps.so")
     assert fastdds is not None

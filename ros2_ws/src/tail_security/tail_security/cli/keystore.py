@@ -3,7 +3,8 @@
 ::
 
     tail_keystore create DIR [--domain-id N] [--days D]   a CA, every enclave of the rig, signed documents
-    tail_keystore check DIR [--enclave PATH ...]          the keystore and the enclaves (default: all of the rig's)
+    tail_keystore check DIR [--enclave PATH ...]          the keystore and the enclaves (default: all of the rig's);
+                                                          with openssl on the PATH also the documents' signatures
     tail_keystore list DIR                                the enclaves it holds
 
 A bad keystore, domain id or enclave is one line on stderr and exit code 2.
@@ -16,9 +17,9 @@ import os
 import sys
 
 from tail_common.access_policy import ENCLAVES
-from tail_common.security import KeystoreError, check_keystore, keystore_enclaves, security_support
+from tail_common.security import KeystoreError, check_keystore, enclave_dir, keystore_enclaves, security_support
 
-from ..keystore import DEFAULT_DAYS, create_keystore
+from ..keystore import DEFAULT_DAYS, create_keystore, verify_smime
 
 __all__ = ["main"]
 
@@ -50,6 +51,19 @@ def _domain_id(value: int | None) -> int:
         raise KeystoreError(f"ROS_DOMAIN_ID = {text!r} is not a domain id; give --domain-id N") from None
 
 
+def _verify_documents(keystore, enclaves) -> str:
+    """Verify the governance and each enclave's permissions against the permissions CA (openssl); what was done."""
+    ca = keystore / "public" / "permissions_ca.cert.pem"
+    documents = [keystore / "enclaves" / "governance.p7s"] + [enclave_dir(keystore, e) / "permissions.p7s"
+                                                              for e in enclaves]
+    try:
+        for document in documents:
+            verify_smime(document, ca)
+    except FileNotFoundError:
+        return "signatures not verified: no openssl on the PATH"
+    return f"{len(documents)} signed documents verified with openssl"
+
+
 def main(argv=None) -> None:
     """Entry point of ``tail_keystore`` (module docstring)."""
     args = _parser().parse_args(argv)
@@ -63,7 +77,7 @@ def main(argv=None) -> None:
         elif args.verb == "check":
             enclaves = args.enclave or list(ENCLAVES)
             path = check_keystore(args.keystore, enclaves)
-            print(f"keystore {path}: ok ({len(enclaves)} enclaves checked)")
+            print(f"keystore {path}: ok ({len(enclaves)} enclaves checked; {_verify_documents(path, enclaves)})")
         else:
             check_keystore(args.keystore)
             print("\n".join(keystore_enclaves(args.keystore)))
