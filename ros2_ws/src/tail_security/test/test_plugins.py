@@ -17,6 +17,7 @@ import sys
 import pytest
 
 from tail_common.security import FASTRTPS_NO_SECURITY_MESSAGE, loaded_library_path, security_support
+from tail_common.testing import repository_root
 
 _CREATE_NODE = """
 import rclpy
@@ -59,3 +60,15 @@ def test_the_pypi_fast_dds_lacks_the_security_plugins_and_rcl_refuses_an_enclave
     assert f'was built without them ("{FASTRTPS_NO_SECURITY_MESSAGE}")' in support.reason
     assert "lacks builtin.PKI-DH, builtin.Access-Permissions, builtin.AES-GCM-GMAC" in support.reason
     assert "install ROS 2 Jazzy from the ROS apt repository" in support.reason
+
+
+def test_the_security_demo_says_what_is_missing_here_and_on_a_full_install_shows_the_enclaves_at_work(ros_env):
+    demo = repository_root() / "scripts" / "security_demo.py"
+    done = subprocess.run([sys.executable, str(demo), "--seconds", "3"], env=ros_env, capture_output=True, text=True,
+                          timeout=120)
+    if security_support().available:  # (item 1: two enclaves talk, the outsider, stranger and monitor are refused)
+        assert done.returncode == 0 and done.stdout.count("\nok ") + done.stdout.startswith("ok ") == 5, done.stdout
+        return
+    lines = done.stderr.splitlines()
+    assert done.returncode == 1 and not done.stdout and len(lines) == 1, done.stderr
+    assert lines[0].startswith("security_demo: cannot run here: the DDS-Security plugins are missing: ")
