@@ -50,6 +50,11 @@ def _set(executor, client, params):
 def test_a_parameter_change_is_logged_with_the_callers_node_name_and_rig_facts_are_refused(graph):
     context, executor, add = graph
     controller = add(TailControllerNode(context=context, namespace="/right_tail"))
+    # The policy's run-time-writable set is exactly what the controller declares changeable (its laws and
+    # gains), less use_sim_time: the two cannot drift apart.
+    declared = {n for n in controller._parameters if not controller.describe_parameter(n).read_only}
+    allowed = {n for n in controller._parameters if is_writable("tail_controller", n)}
+    assert allowed == declared - {"use_sim_time"} and len(allowed) == 27
     operator = add(Node("rig_operator", context=context, namespace="/lab"))
     client = AsyncParameterClient(operator, "/right_tail/tail_controller")
     results = _set(executor, client, [Parameter("law", value="ppf"), Parameter("use_sim_time", value=False),
