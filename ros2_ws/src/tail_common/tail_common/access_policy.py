@@ -66,8 +66,8 @@ from .topics import (BASE_ACCEL_TOPIC, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, IDENTIFIC
 
 __all__ = ["Enclave", "ENCLAVES", "ENCLAVE_ROOT", "PARAMETER_SERVICES", "READ_PARAMETER_SERVICES",
            "RUN_TIME_WRITABLE", "PARAMETER_EVENTS_TOPIC", "ROSOUT_TOPIC", "RECORDER_STOP_SERVICE",
-           "RECORDER_STATUS_SERVICE", "TOOL_NODES", "enclave", "enclave_of_node", "writable_parameters", "is_writable",
-           "parameter_setters", "controller_enclave", "service_event_topic"]
+           "RECORDER_STATUS_SERVICE", "TOOL_NODES", "enclave_of_node", "writable_parameters", "is_writable",
+           "service_event_topic"]
 
 #: Every enclave of the rig lives under this path in the keystore (``enclaves/tail_rig/...``).
 ENCLAVE_ROOT = "/tail_rig"
@@ -128,10 +128,6 @@ class Enclave:
     subscribe: tuple[str, ...] = ()
     serve: tuple[str, ...] = ()
     call: tuple[str, ...] = ()
-
-    def may(self, action: str, name: str) -> bool:
-        """True if this enclave may ``action`` (publish, subscribe, serve, call) ``name`` (a ROS name)."""
-        return any(fnmatch.fnmatchcase(name, pattern) for pattern in getattr(self, action))
 
 
 #: Nodes of the tools (monitor and operator enclaves): this project's monitors, and ros2cli's (``ros2 param``,
@@ -215,14 +211,6 @@ def _build() -> dict[str, Enclave]:
 ENCLAVES: dict[str, Enclave] = _build()
 
 
-def enclave(path: str) -> Enclave:
-    """The enclave at ``path``; KeyError naming the known ones otherwise."""
-    try:
-        return ENCLAVES[path]
-    except KeyError:
-        raise KeyError(f"no enclave {path!r} in the rig's policy; known: {', '.join(ENCLAVES)}") from None
-
-
 def enclave_of_node(fully_qualified_name: str) -> str:
     """The enclave a rig node runs in (``/right_tail/tail_controller`` -> ``/tail_rig/right_controller``)."""
     for e in ENCLAVES.values():
@@ -230,14 +218,3 @@ def enclave_of_node(fully_qualified_name: str) -> str:
             return e.path
     raise KeyError(f"node {fully_qualified_name!r} has no enclave of its own in the rig's policy "
                    f"(rig nodes: {', '.join(n for e in ENCLAVES.values() for n in e.nodes)})")
-
-
-def controller_enclave(tail: str) -> str:
-    """The enclave of a tail's controller."""
-    return enclave_of_node(f"/{tail}_tail/tail_controller")
-
-
-def parameter_setters(fully_qualified_name: str) -> tuple[str, ...]:
-    """Enclaves that may call ``set_parameters`` on node ``fully_qualified_name``."""
-    service = f"{fully_qualified_name}/set_parameters"
-    return tuple(e.path for e in ENCLAVES.values() if e.may("call", service))

@@ -41,14 +41,12 @@ class Security:
         if self.strategy not in STRATEGIES:
             raise KeystoreError(f"security strategy {self.strategy!r} is unknown; accepted: {', '.join(STRATEGIES)}")
 
-    def check(self, enclaves: Iterable[str], now: datetime.datetime | None = None,
-              require_plugins: bool = True) -> None:
+    def check(self, enclaves: Iterable[str], now: datetime.datetime | None = None) -> None:
         """Refuse (one line) a keystore, an enclave or a middleware that cannot run ``enclaves``."""
         check_keystore(self.keystore, enclaves, now)
-        if require_plugins:
-            support = security_support()
-            if support.available is False:
-                raise KeystoreError(f"cannot run the rig in its enclaves: {support.reason}")
+        support = security_support()
+        if support.available is False:
+            raise KeystoreError(f"cannot run the rig in its enclaves: {support.reason}")
 
     def environment(self, env: Mapping[str, str] | None = None) -> dict[str, str]:
         """``env`` (default: this process's) with security enabled on this keystore."""
