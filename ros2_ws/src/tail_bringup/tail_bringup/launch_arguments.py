@@ -155,8 +155,10 @@ def rig_graph(args: RigLaunchArguments) -> GraphSpec:
                                       pluck_strain_ue=args.pluck_strain_ue)
     program_from_settings(generator)  # (the program is checked here, before any process starts)
     laws = {"right": args.right_law, "left": args.left_law}
+    recorded = {"min_command_subscribers": 2} if args.record else {}  # (the plant and the recorder: every command)
     controllers = {t: None if laws[t] == "none" else
-                   ControllerSpec({"law": laws[t], **({"model_file": args.model_file} if args.model_file else {})})
+                   ControllerSpec({"law": laws[t], **recorded,
+                                   **({"model_file": args.model_file} if args.model_file else {})})
                    for t in TAILS}
     present = [t for t in TAILS if controllers[t] is not None]
     plant["wait_for_controllers"] = "both" if len(present) == 2 else present[0] if present else "none"

@@ -31,7 +31,11 @@ then builds its report from the bag with :func:`~tail_bags.reader.read_bag`.
   be lost to it.
 * The plant waits at start until every strain topic has all its
   subscribers (controller, recorder, collector) -- ``min_strain_subscribers``
-  -- so the bag starts at sample 0.
+  -- so the bag starts at sample 0; and every controller subscribes to its
+  strain only once the plant, the recorder (and the collector) are matched
+  to its command topic (``min_command_subscribers``), so the bag holds its
+  first command too (a recorder matched late to a controller's command
+  publisher lost the first 726 of 1000 commands on a loaded machine).
 * The recorder paces the plant (its ``acknowledge_samples``, the plant's
   ``pacing_subscribers``): the plant never runs more than its pacing window
   ahead of what the recorder has taken, so a run with no controller in the
@@ -60,7 +64,7 @@ from tail_common.ros.stamps import ns_from_stamp
 from tail_common.topics import BASE_ACCEL_TOPIC, PROGRESS_TOPIC, command_topic, strain_topic
 
 from .graph import InProcessGraph, ProcessGraph, executable_path, node_specs, ros_args
-from .graph_spec import GraphSpec
+from .graph_spec import ControllerSpec, GraphSpec
 
 __all__ = ["Recording", "RecordedRun", "record_run", "start_recorder_process", "wait_for_recorder"]
 
@@ -137,6 +141,14 @@ def _subscribers_per_strain_topic(spec: GraphSpec, collect: bool) -> int:
     return 1 + int(collect) + int(len(spec.present_tails) == len(TAILS))
 
 
+def _with_command_subscribers(spec: GraphSpec, collect: bool) -> GraphSpec:
+    """Every controller waits for the plant, the recorder (and the collector) on its command topic first."""
+    needed = 2 + int(collect)
+    controllers = {t: None if c is None else ControllerSpec({**c.parameters, "min_command_subscribers": needed})
+                   for t, c in spec.controllers.items()}
+    return dataclasses.replace(spec, controllers=controllers)
+
+
 def record_run(graph: GraphSpec, recording: Recording, *, domain_id: int | None = None,
                stop: Callable[[SampleCollector | None], bool] | None = None,
                progress: Callable[[float], None] | None = None, progress_period_s: float = 0.5) -> RecordedRun:
@@ -156,6 +168,7 @@ def record_run(graph: GraphSpec, recording: Recording, *, domain_id: int | None 
     """
     if recording.bag_path.exists():
         raise BagError(f"bag {recording.bag_path} exists already; choose a new path (nothing was overwritten)")
+    graph = _with_command_subscribers(graph, recording.collect)
     graph = graph.with_plant(duration_s=float(recording.duration_s),
                              min_strain_subscribers=_subscribers_per_strain_topic(graph, recording.collect),
                              pacing_subscribers=int(recording.recorder_settings().acknowledge_samples))

@@ -56,6 +56,7 @@ def test_record_replay_record_again_gives_the_same_messages_bytes_and_timestamps
         assert g.spin_until(lambda: g.plant.done, timeout_s=120)
         spin_until_quiet(g.executor, g.extra[2], 0.3, 10.0)
         g.extra[2].close()
+        resends = g.plant.counters["resends"]  # (a sample re-sent on a busy machine is published, and recorded, twice)
 
     ctx = RosContext(ros_domain)
     try:
@@ -68,7 +69,7 @@ def test_record_replay_record_again_gives_the_same_messages_bytes_and_timestamps
         ctx.close()
     original, replayed = _per_topic(first), _per_topic(second)
     assert original == replayed  # the recorded /clock was replayed as such (clock: auto)
-    assert len(original["/right_tail/strain"]) == 1200 and "/excitation/segments" in original
+    assert len(original["/right_tail/strain"]) == 1200 + resends and "/excitation/segments" in original
 
 
 def _synthetic_bag(path):

@@ -1,5 +1,6 @@
 """The recorder node on the live graph: every message, bytes identical; metadata; clean stops; SIGKILL."""
 
+import dataclasses
 import contextlib
 import importlib.metadata
 import json
@@ -130,7 +131,8 @@ def test_record_then_read_back_holds_every_published_message_bytes_identical_wit
     assert np.array_equal(data.t_ns, np.arange(2000) * 500_000)
     assert np.array_equal(data.strain_ue, ref.strain_ue)
     assert np.array_equal(data.voltage_v, np.zeros((2000, 2)))
-    program_segments = tuple(load_program(program_file).segments())
+    program_segments = tuple(dataclasses.replace(s, session_id=g.plant.session_id)  # (bound to this rig)
+                             for s in load_program(program_file).segments())
     assert len(data.segments) >= 5 and data.segments == program_segments[: len(data.segments)]
 
     # Metadata: every node's full parameter set, versions, seed, wall-clock start, the program.

@@ -197,6 +197,52 @@ def bench(ros_domain):
         b.close()
 
 
+def test_a_controller_joins_the_loop_only_once_its_command_topic_has_the_subscribers_it_waits_for(ros_domain):
+    # record_run's recorder must hold every command: a subscription matched after the first commands misses
+    # them (a CI run lost 726 of 1000). The controller subscribes to its strain -- which the plant waits for --
+    # only once min_command_subscribers subscriptions are matched to its command topic.
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    node = TailControllerNode(context=context, namespace="/right_tail",
+                              parameter_overrides=[Parameter("min_command_subscribers", value=2),
+                                                   Parameter("segment_wait_s", value=0.05)])
+    rig = Node("stand_in_rig", context=context)
+    executor = make_executor(context)
+    try:
+        publish_rig_description(rig, describe(RIG, "bench"))
+        strain = rig.create_publisher(JointState, strain_topic("right"), LOCKSTEP_QOS)
+        answers = {"plant": [], "recorder": []}
+        rig.create_subscription(JointState, command_topic("right"), answers["plant"].append, LOCKSTEP_QOS)
+        for n in (node, rig):
+            executor.add_node(n)
+
+        def spin_until(condition, timeout_s=20.0):
+            deadline = time.monotonic() + timeout_s
+            while not condition():
+                assert time.monotonic() < deadline, "timed out"
+                executor.spin_once(timeout_sec=0.01)
+
+        spin_until(lambda: node.core is not None and node._pub.get_subscription_count() == 1)
+        quiet_until = time.monotonic() + 0.5
+        spin_until(lambda: time.monotonic() > quiet_until)
+        assert strain.get_subscription_count() == 0  # one command subscriber of two: not in the loop yet
+        recorder = Node("stand_in_recorder", context=context)
+        recorder.create_subscription(JointState, command_topic("right"), answers["recorder"].append, LOCKSTEP_QOS)
+        executor.add_node(recorder)
+        spin_until(lambda: strain.get_subscription_count() == 1)
+        msg = JointState(name=["right_tail"], position=[1.0], effort=[0.0])
+        msg.header.frame_id = tag_frame("right_tail_gage", "bench")
+        strain.publish(msg)
+        spin_until(lambda: answers["plant"] and answers["recorder"])  # the first command reaches both
+        assert ns_from_stamp(answers["recorder"][0].header.stamp) == 0
+        recorder.destroy_node()
+    finally:
+        executor.shutdown()
+        rig.destroy_node()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
 def test_parameters_change_while_running_validated_with_their_reasons(bench):
     b = bench()
     node = b.node

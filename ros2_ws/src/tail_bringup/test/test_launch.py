@@ -62,6 +62,7 @@ def test_a_run_until_stopped_does_not_end_the_launch_and_recording_starts_the_re
     assert plant["shutdown_when_done"] is False and plant["wait_for_controllers"] == "right"
     assert plant["min_strain_subscribers"] == 1  # the recorder subscribes before the first sample
     assert specs[1].parameters["law"] == "cubic_velocity"
+    assert specs[1].parameters["min_command_subscribers"] == 2  # the recorder is matched before the loop starts
 
 
 @pytest.mark.parametrize("values, message", [

@@ -216,10 +216,11 @@ class TailControllerNode(Node):
         self._pub = self.create_publisher(JointState, "command", LOCKSTEP_QOS)
         self._power_pub = self.create_publisher(Vector3Stamped, "power", 10)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(JointState, "strain", self._on_strain, LOCKSTEP_QOS, raw=True)
         self.create_subscription(String, SEGMENTS_TOPIC, self._on_segment, LATCHED_QOS)
         self.create_service(SetBool, "enable", self._on_enable)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._join_timer = self.create_timer(0.05, self._join_loop, clock=steady)
+        self._join_loop()
         self.create_timer(min(0.05, self.setup.safety.watchdog_timeout_s / 10.0), self._tick, clock=steady)
         self.create_timer(self.setup.diagnostics_period_s, self._publish_diagnostics, clock=steady)
         self.get_logger().info(f"{self.tail} tail: law {self.core.settings.law}, "
@@ -227,6 +228,13 @@ class TailControllerNode(Node):
                                f"{description.sample_rate_hz:g} Hz (session {description.session_id}), "
                                f"limits +/-{self.setup.safety.voltage_limit_v:g} V, "
                                f"{self.setup.safety.slew_limit_v_per_s:g} V/s")
+
+    def _join_loop(self) -> None:
+        """Subscribe to the strain once the command topic has its ``min_command_subscribers`` (once)."""
+        if self._pub.get_subscription_count() < self.setup.min_command_subscribers:
+            return
+        self.destroy_timer(self._join_timer)
+        self.create_subscription(JointState, "strain", self._on_strain, LOCKSTEP_QOS, raw=True)
 
     @property
     def settings(self) -> ControllerSettings:

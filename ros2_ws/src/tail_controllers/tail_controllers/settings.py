@@ -136,6 +136,12 @@ class ControllerSetup:
     realtime_priority: int = param(0, description="SCHED_FIFO priority of the node's threads (a real-time rig); "
                                    "0 = the default scheduler", ge=0, le=99)
     lock_memory: bool = param(False, description="lock the node's memory (mlockall; a real-time rig)")
+    # A subscription matched after the first commands were published misses them (volatile QoS), and
+    # discovery across processes can take seconds on a loaded machine: a recorder that must hold every
+    # command is waited for before the controller subscribes to its strain, and so before the plant starts.
+    min_command_subscribers: int = param(1, description="join the loop (subscribe to strain) only once this many "
+                                         "subscriptions are matched to the command topic: the plant, and "
+                                         "whoever must record every command", ge=1, le=16)
 
     def __post_init__(self) -> None:
         validate(self)

@@ -255,7 +255,7 @@ def test_controller_trained_through_another_scaling_or_a_bad_file_is_refused(tmp
     path.write_text("{not json")
     with pytest.raises(ConfigError, match="is not JSON"):
         load_weights(path, "right", 1000.0)
-    with pytest.raises(ConfigError, match="cannot be read"):
+    with pytest.raises(ConfigError, match="missing.json does not exist; pass an existing file"):
         load_weights(tmp_path / "missing.json", "right", 1000.0)
 
 

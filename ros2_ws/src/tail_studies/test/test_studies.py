@@ -268,7 +268,7 @@ def test_identification_points_are_the_pipeline_with_the_points_seeds():
                            for k, v in experiment.rig.items()})
         result = simulate(PLANT, rig, experiment.program, experiment.duration_s)
         runs.append(IdentificationRun.from_record(experiment.name, result, experiment.program,
-                                                  describe(rig, f"study {experiment.name}"), PLANT, rig))
+                                                  describe(rig, f"study-{experiment.name}"), PLANT, rig))
     rows = report_rows(identify(runs, base=PLANT), PLANT)
     assert list(table["parameter"]) == [r["parameter"] for r in rows]
     np.testing.assert_array_equal(table["estimate"], [r["estimate"].value for r in rows])
