@@ -382,3 +382,62 @@ def test_program_written_by_the_main_job_is_loadable(tmp_path):
     p = parametric_resonance_program(3.0, 18.0, "right", 5.0, 0.5)
     write_program(tmp_path / "p.yaml", p)
     assert load_program(tmp_path / "p.yaml") == p
+
+
+def test_every_numeric_parameter_of_every_node_has_a_range_the_tools_show(ros_domain, tmp_path):
+    # ``ros2 param describe`` shows a descriptor's range, not our description text: every double and integer
+    # parameter of every node carries one, its open side the type's largest finite value, and its ends are the
+    # bounds the description states (issue 15).
+    import re
+
+    import rclpy
+    from rcl_interfaces.msg import ParameterType
+    from rclpy.parameter import Parameter
+
+    from tail_bags.player import BagPlayerNode
+    from tail_bags.recorder import BagRecorderNode
+    from tail_bags.testing import joint_state_bytes
+    from tail_bags.writer import BagWriter
+    from tail_controllers.controller_node import TailControllerNode
+    from tail_excitation.generator_node import ExcitationGeneratorNode
+    from tail_identification.identification_node import IdentificationNode
+    from tail_plant_sim.plant_node import PlantSimulatorNode
+
+    writer = BagWriter(tmp_path / "played")
+    topic = writer.add_topic("/right_tail/strain", "sensor_msgs/msg/JointState")
+    writer.put(topic, joint_state_bytes("right", 0, 1.0, 0.0), 0)
+    writer.close()
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    nodes = []
+    try:
+        for make in (lambda: PlantSimulatorNode(context=context),
+                     lambda: ExcitationGeneratorNode(context=context),
+                     lambda: TailControllerNode(context=context, namespace="/right_tail"),
+                     lambda: BagRecorderNode(context=context, parameter_overrides=[
+                         Parameter("output", value=str(tmp_path / "recorded"))]),
+                     lambda: BagPlayerNode(context=context, parameter_overrides=[
+                         Parameter("bag", value=str(tmp_path / "played"))]),
+                     lambda: IdentificationNode(context=context)):
+            nodes.append(make())
+        checked = 0
+        for node in nodes:
+            for name in node._parameters:
+                d = node.describe_parameter(name)
+                if name == "use_sim_time" or d.type not in (ParameterType.PARAMETER_DOUBLE,
+                                                            ParameterType.PARAMETER_INTEGER):
+                    continue
+                where = f"{node.get_fully_qualified_name()} {name}: {d.description}"
+                ranges = d.floating_point_range if d.type == ParameterType.PARAMETER_DOUBLE else d.integer_range
+                assert len(ranges) == 1, where
+                lo, hi = ranges[0].from_value, ranges[0].to_value
+                assert np.isfinite(lo) and np.isfinite(hi) and lo < hi, where
+                stated = d.description[d.description.rfind("[") + 1:]
+                for symbol, bound in re.findall(r"(>=|>|<=|<) (-?[0-9.]+(?:e[-+]?[0-9]+)?)", stated):
+                    assert float(bound) == (lo if symbol.startswith(">") else hi), where
+                checked += 1
+        assert checked > 60
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.shutdown(context=context)

@@ -11,6 +11,7 @@ the offline tools use.
 from __future__ import annotations
 
 import dataclasses
+import sys
 import typing
 from typing import Any
 
@@ -58,6 +59,11 @@ def _ros_type(annotation: Any) -> int:
     raise TypeError(f"no ROS parameter type for {annotation!r}")
 
 
+#: The open ends of a descriptor's range: the largest finite double, the int64 limits.
+FLOAT_LIMIT = sys.float_info.max
+INT_MIN, INT_MAX = -(2**63), 2**63 - 1
+
+
 def _descriptor(name: str, annotation: Any, meta: dict, read_only: bool) -> ParameterDescriptor:
     desc = ParameterDescriptor(
         name=name,
@@ -67,12 +73,15 @@ def _descriptor(name: str, annotation: Any, meta: dict, read_only: bool) -> Para
     )
     lo = meta.get("ge") if meta.get("ge") is not None else meta.get("gt")
     hi = meta.get("le") if meta.get("le") is not None else meta.get("lt")
-    if lo is not None and hi is not None:
-        # Descriptor ranges are inclusive; strict bounds are enforced by our own validation.
-        if annotation is float:
-            desc.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi))]
-        elif annotation is int:
-            desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+    # Every number has a range the tools show (``ros2 param describe``): a missing side is the type's
+    # largest finite value, so ``> 0`` reads 0 .. 1.8e308 and "any finite value" -1.8e308 .. 1.8e308.
+    # Descriptor ranges are inclusive; strict bounds are enforced by our own validation.
+    if annotation is float:
+        desc.floating_point_range = [FloatingPointRange(
+            from_value=-FLOAT_LIMIT if lo is None else float(lo), to_value=FLOAT_LIMIT if hi is None else float(hi))]
+    elif annotation is int:
+        desc.integer_range = [IntegerRange(from_value=INT_MIN if lo is None else int(lo),
+                                           to_value=INT_MAX if hi is None else int(hi), step=1)]
     if meta.get("choices") is not None:
         desc.additional_constraints = "one of: " + ", ".join(str(c) for c in meta["choices"])
     return desc
