@@ -58,6 +58,7 @@ from tail_excitation.programs import ExcitationProgram, PluckEvent, SineStep, wr
 
 from .graph_spec import ControllerSpec, GraphSpec, PlantSpec
 from .main_job_identification import run_identification
+from .run_output import watched_run
 from .neural_comparison import run_neural_comparison
 from .recorded_run import Recording, record_run
 
@@ -163,8 +164,10 @@ def _run_graph(spec: MainJobSpec, out: pathlib.Path, program_file: pathlib.Path,
         return live.update(collector.record()) is not None
 
     bag_path = pathlib.Path(spec.bag_dir) / f"main_job_{run_name}_{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}"
-    run = record_run(graph, Recording(bag_path, spec.max_duration_s, processes=spec.processes, collect=True,
-                                      log_dir=out / log_folder), domain_id=spec.ros_domain_id, stop=check)
+    with watched_run(run_name.replace("_", " "), out / log_folder, spec.max_duration_s, at_most=True) as progress:
+        run = record_run(graph, Recording(bag_path, spec.max_duration_s, processes=spec.processes, collect=True,
+                                          log_dir=out / log_folder), domain_id=spec.ros_domain_id, stop=check,
+                         progress=progress)
     # The report is built from the bag, not from the live collector: what was recorded is what is reported,
     # cut where the response had settled -- the same rig time whatever the machine's load made the live
     # collector see, and so the same figures.

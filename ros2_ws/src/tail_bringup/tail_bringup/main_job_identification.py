@@ -45,6 +45,7 @@ from tail_identification.plan import PlanSettings, identification_plan
 
 from .graph_spec import GraphSpec, PlantSpec
 from .recorded_run import Recording, record_run
+from .run_output import watched_run
 
 __all__ = ["run_identification", "print_identification"]
 
@@ -61,17 +62,21 @@ def run_identification(spec, out: pathlib.Path) -> dict:
     params = load_plant_parameters()
     stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
     bags, walls = [], {}
-    for experiment in identification_plan(params, PlanSettings(seed=spec.seed)):
+    plan = identification_plan(params, PlanSettings(seed=spec.seed))
+    print(f"identification: {len(plan)} experiments, {sum(e.duration_s for e in plan):g} s of rig time recorded "
+          "open loop, then identified from the bags -- this takes minutes (ETA on each progress line)", flush=True)
+    for experiment in plan:
         program_file = out / f"identification_{experiment.name}_program.yaml"
         write_program(program_file, experiment.program)
         bag = pathlib.Path(spec.bag_dir) / f"main_job_identification_{experiment.name}_{stamp}"
         # Open loop: no controller in the loop; the recorder paces the plant.
         graph = GraphSpec(PlantSpec.from_parameters({**experiment.rig, "wait_for_controllers": "none"}),
                           GeneratorSettings(program_file=str(program_file)), {t: None for t in TAILS})
-        run = record_run(graph, Recording(bag, experiment.duration_s, processes=spec.processes,
-                                          recorder={"segment_duration_s": SEGMENT_DURATION_S},
-                                          log_dir=out / f"logs_identification_{experiment.name}"),
-                         domain_id=spec.ros_domain_id)
+        log_dir = out / f"logs_identification_{experiment.name}"
+        with watched_run(experiment.name.replace("_", " "), log_dir, experiment.duration_s) as progress:
+            run = record_run(graph, Recording(bag, experiment.duration_s, processes=spec.processes,
+                                              recorder={"segment_duration_s": SEGMENT_DURATION_S}, log_dir=log_dir),
+                             domain_id=spec.ros_domain_id, progress=progress)
         if run.fault:
             raise ConfigError(f"identification experiment {experiment.name} faulted: {run.fault}")
         bags.append(bag)

@@ -33,6 +33,7 @@ from tail_excitation.generator_settings import GeneratorSettings
 
 from .graph_spec import ControllerSpec, GraphSpec, PlantSpec
 from .recorded_run import Recording, record_run
+from .run_output import watched_run
 
 __all__ = ["NEURAL_SAMPLE_RATE_HZ", "FIT_WINDOW_S", "run_neural_comparison", "print_neural_comparison"]
 
@@ -76,8 +77,10 @@ def run_neural_comparison(spec, program_file: pathlib.Path) -> dict:
         plant = PlantSpec.from_parameters({"rig.seed": spec.seed, "rig.sample_rate_hz": NEURAL_SAMPLE_RATE_HZ})
         graph = GraphSpec(plant,
                           GeneratorSettings(program_file=str(program_file)), {t: ControllerSpec(params) for t in TAILS})
-        run = record_run(graph, Recording(bag, spec.min_duration_s, processes=spec.processes,
-                                          log_dir=out / f"logs_neural_{name}"), domain_id=spec.ros_domain_id)
+        log_dir = out / f"logs_neural_{name}"
+        with watched_run(name.replace("_", " "), log_dir, spec.min_duration_s) as progress:
+            run = record_run(graph, Recording(bag, spec.min_duration_s, processes=spec.processes, log_dir=log_dir),
+                             domain_id=spec.ros_domain_id, progress=progress)
         result = {**_steady(bag, response_hz), "wall_time_s": run.wall_s, "fault": run.fault, "bag": str(bag)}
         summary["runs"][name] = result
         summary["fault"] = summary["fault"] or run.fault

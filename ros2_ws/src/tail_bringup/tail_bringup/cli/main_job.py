@@ -80,6 +80,8 @@ def print_summary(summary: dict, out: str) -> None:
 def main(argv=None) -> None:
     """Entry point of ``ros2 run tail_bringup main_job``."""
     spec = _parse(sys.argv[1:] if argv is None else argv)
+    if hasattr(sys.stdout, "reconfigure"):
+        sys.stdout.reconfigure(line_buffering=True)  # (each line as it is printed, also into a file or a pipe)
     try:
         summary = run_main_job(spec)
     except ConfigError as err:
