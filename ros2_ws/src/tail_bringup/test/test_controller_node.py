@@ -92,6 +92,9 @@ def test_process_graph_with_cubic_and_ppf_controllers_is_bit_identical_to_simula
     cores = {t: make_controllers(PLANT, RIG, laws[t], tails=(t,))[t] for t in TAILS}
     ref = simulate(PLANT, RIG, program, duration, cores)
     plant = {"duration_s": duration, "shutdown_when_done": True, "min_strain_subscribers": 2}
+    # The controllers join the loop once the plant and the collector are matched to their commands: the
+    # collector then sees every command from the first (a late match lost 950 of 1000 under load).
+    laws = {t: {**law, "min_command_subscribers": 2} for t, law in laws.items()}
     with local_collector(ros_domain) as (collector, executor):
         with ProcessGraph(GraphSpec.from_parameters(plant, {"program_file": str(program_file)}, laws), env=ros_env,
                           log_dir=tmp_path) as g:
@@ -106,9 +109,8 @@ def test_process_graph_with_cubic_and_ppf_controllers_is_bit_identical_to_simula
     warnings = [line for log in sorted(tmp_path.glob("*.log")) for line in log.read_text().splitlines()
                 if any(f in line for f in fallbacks)]
     assert not warnings, warnings
-    # The collector (a Python subscriber on a loaded 2-core machine) may miss samples, and
-    # the first commands if its command subscriptions match late (the plant waits only for the strain
-    # subscribers); the controllers and the plant never do (the plant waits for every answer).
+    # The collector (a Python subscriber on a loaded 2-core machine) may still miss samples; the controllers
+    # and the plant never do (the plant waits for every answer).
     k = record.t_ns // PERIOD_NS
     seen = ~np.isnan(record.voltage_v).any(axis=1)
     assert len(k) > 800 and seen.sum() > 800

@@ -81,7 +81,8 @@ def describe_range(meta: Mapping[str, Any]) -> str:
     return text
 
 
-def _check_number(name: str, value: float, meta: Mapping[str, Any]) -> None:
+def check_number(name: str, value: float, meta: Mapping[str, Any]) -> None:
+    """A one-line :class:`ConfigError` if ``value`` is not finite or outside the field's range ``meta``."""
     if not math.isfinite(value):
         raise ConfigError(f"{name} = {value!r} is not finite; accepted: {describe_range(meta)}")
     bad = (
@@ -107,7 +108,7 @@ def _coerce(name: str, value: Any, annotation: Any, meta: Mapping[str, Any]) -> 
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{name} = {value!r} must be a number; accepted: {describe_range(meta)}")
         value = float(value)
-        _check_number(name, value, meta)
+        check_number(name, value, meta)
         return value
     if annotation is int:
         if isinstance(value, bool) or not isinstance(value, int):
@@ -115,7 +116,7 @@ def _coerce(name: str, value: Any, annotation: Any, meta: Mapping[str, Any]) -> 
                 value = int(value)
             else:
                 raise ConfigError(f"{name} = {value!r} must be an integer; accepted: {describe_range(meta)}")
-        _check_number(name, value, meta)
+        check_number(name, value, meta)
         return int(value)
     if annotation is bool:
         if not isinstance(value, bool):

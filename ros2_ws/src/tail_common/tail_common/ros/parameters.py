@@ -17,7 +17,7 @@ from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 
-from ..config import describe_range, flatten, from_mapping, to_mapping, unflatten
+from ..config import check_number, describe_range, flatten, from_mapping, to_mapping, unflatten
 from ..errors import ConfigError
 
 __all__ = ["declare_config", "config_from_node", "declare_value", "refuse_undeclared_overrides"]
@@ -109,6 +109,10 @@ def declare_config(node, prefix: str, instance: Any, *, read_only: bool = True) 
         try:
             node.declare_parameter(full, value, _descriptor(full, annotation, meta, read_only))
         except Exception as err:
+            override = (getattr(node, "_parameter_overrides", None) or {}).get(full)
+            if override is not None and type(override.value) in (int, float):
+                # rclpy refused it by the descriptor's range: say it as our own check does
+                check_number(full, float(override.value), meta)
             raise ConfigError(
                 f"parameter {full}: {str(err).splitlines()[0]}; accepted: {describe_range(meta)}"
             ) from None
