@@ -2,7 +2,7 @@
 
 Both produce the parametric frequency response of preset ``fig2_12`` (3.2 g, open loop):
 
-* continuation (``response_curves``' core): every branch over 15-21 Hz -- the trivial one, those
+* continuation (``response_curves``' core): every branch over the preset's 5-21 Hz -- the trivial one, those
   emanating from its pitchforks (switched onto), the isolated ones (multi-start Newton seeds) --
   with stability, folds, pitchforks located and labelled;
 * direct simulation: up and down stepped-sine sweeps over 15.5-20.0 Hz in 0.1 Hz steps (the

@@ -15,12 +15,20 @@
 # Linear gains (1/s), PPF gains (-), saturation gains (1/(s ue)) and absorber damping ratios are the
 # dissertation's numbers. Forcing: parametric in g of base acceleration; primary in the exciter's quoted g
 # (9000 ue/s^2 per g, plant_params.yaml). Where a caption gives no operating point the choice is stated.
+#
+# Windows: the parametric frequency responses run over 5-21 Hz, wide enough that every branch of the
+# first-order theory closes inside it (through folds down to 12.4 Hz at 3.2 g) and every branch of the full
+# ODE closes or leaves the potential well (its peak reaching the well edge, down to 5.1 Hz); the dissertation's
+# figures show 15-21 Hz, which cut branches that are stable below 15 Hz. Primary responses exist at every
+# frequency, so their branches end at the window's edges; force responses are followed up to 8 g. The plot
+# states the window and how many branches it cuts. Optional keys: ode (OdeSettings: escape_factor,
+# scan_step_hz, seeds_per_branch) and harmonic_balance (harmonics, samples, floquet_steps).
 presets:
   fig2_11:
     description: "Fig 2.11: parametric force response at 18 Hz, open loop (k = 87)"
     case: parametric
     parameter: amplitude_g
-    range: [0.0, 5.0]
+    range: [0.0, 8.0]
     base: {frequency_hz: 18.0}
     census_points: [3.0]
     sweep: {from: 0.3, to: 4.5, step: 0.3}
@@ -28,7 +36,7 @@ presets:
     description: "Fig 2.12: parametric frequency response at 3.2 g, open loop"
     case: parametric
     parameter: frequency_hz
-    range: [15.0, 21.0]
+    range: [5.0, 21.0]
     base: {amplitude_g: 3.2}
     census_points: [16.2, 17.0, 18.0]
     sweep: {from: 15.5, to: 20.0, step: 0.1}
@@ -37,13 +45,13 @@ presets:
     description: "Fig 2.13: parametric frequency response at 2.75 g, open loop"
     case: parametric
     parameter: frequency_hz
-    range: [15.0, 21.0]
+    range: [5.0, 21.0]
     base: {amplitude_g: 2.75}
   census_17hz:
     description: "Coexisting responses at 17 Hz, 3.2 g (ch. 2.5, five responses)"
     case: parametric
     parameter: frequency_hz
-    range: [15.0, 21.0]
+    range: [5.0, 21.0]
     base: {amplitude_g: 3.2}
     census_points: [17.0]
     grid: {right_ue: [-250.0, 250.0], left_ue: [-700.0, 700.0], points: [40, 40]}
@@ -52,7 +60,7 @@ presets:
     description: "Coexisting responses at 16.2 Hz, 3.2 g"
     case: parametric
     parameter: frequency_hz
-    range: [15.0, 21.0]
+    range: [5.0, 21.0]
     base: {amplitude_g: 3.2}
     census_points: [16.2]
     grid: {right_ue: [-250.0, 250.0], left_ue: [-700.0, 700.0], points: [40, 40]}
@@ -63,7 +71,7 @@ presets:
     description: "Fig 3.1: parametric force response at 17.0 Hz, cubic velocity feedback"
     case: parametric_cubic
     parameter: amplitude_g
-    range: [2.0, 5.0]
+    range: [0.0, 8.0]
     base: {frequency_hz: 17.0}
     curves:
       - {label: "(a) open loop", gain: 0.0}
@@ -74,7 +82,7 @@ presets:
     description: "Fig 3.2: parametric frequency response at 3.2 g, cubic velocity feedback"
     case: parametric_cubic
     parameter: frequency_hz
-    range: [15.0, 21.0]
+    range: [5.0, 21.0]
     base: {amplitude_g: 3.2}
     curves:
       - {label: "(a) open loop", gain: 0.0}

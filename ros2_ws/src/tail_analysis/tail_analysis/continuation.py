@@ -11,7 +11,16 @@ one step length means the same thing for amplitudes and for the parameter:
   hyperplane through the prediction);
 * **adaptive step**: grows by 1.3 after a corrector that needed at most 3 iterations, halves
   after a failure or when consecutive tangents turn by more than ``max_turn_rad``, down to
-  ``step_min`` (then the branch ends, reported as such).
+  ``step_min`` (then the branch ends, reported as such); a step changes the parameter by at
+  most ``parameter_step_max`` of the range; within ``criticality_amplitude_ue`` of the trivial
+  solution a step is at most ``near_trivial_step_ue`` (or 10 % of the amplitude): the folds
+  beside a pitchfork (the C1 quadratic damping folds the branch back within a microstrain or
+  two) are resolved when their amplitudes differ by more -- the *resolution* the criticality
+  labels are valid at -- and a branch point's first switching step lies inside that zone;
+* **the trivial branch** (x = 0 at every parameter value, parametric cases): its branch points
+  are computed beforehand as the real eigenvalues of the matrix polynomial f_x(0; lambda)
+  (degree <= 2) and the branch is stepped from one to the next, so that two of them are never
+  inside one step (the full ODE has tongues a few mHz wide).
 
 Test functions along the curve, between consecutive points:
 
@@ -25,17 +34,33 @@ Each is located by Brent's method on the arclength inside the step, every trial 
 corrected onto the curve, to ``locate_tol`` in scaled arclength. At a branch point the null
 space of ``f_y`` is two-dimensional; the emanating branch starts along the null direction
 orthogonal to the parent's tangent (exact for the symmetric pitchforks of these systems),
-from a point corrected on the hyperplane ``t_2^T (y - y_bp) = h``. A pitchfork is
-**supercritical** when the emanating branch lies on the side of the bifurcation where the
-parent has the extra unstable eigenvalue, **subcritical** otherwise; if the two halves go to
-opposite sides it is **transcritical**.
+from a point corrected on the hyperplane ``t_2^T (y - y_bp) = h`` (a first point that falls back
+onto the parent is refused). A branch's direction through a branch point is its neighbour's
+tangent projected on the two-dimensional null space there (the tangent at the point itself is
+ill-defined). A pitchfork is **supercritical** when the emanating branch lies on the side of the
+bifurcation where the parent has the extra unstable eigenvalue, **subcritical** otherwise; off
+the symmetric subspace, if the two halves go to opposite sides it is **transcritical**. On it
+(the trivial solution of the Z2-symmetric parametric cases) a branch point is a symmetric
+pitchfork: its halves are images of each other, never transcritical.
+
+Arrivals. A branch that comes back to the trivial solution reaches it at a corner (lambda -
+lambda_c ~ |z|, the C1 quadratic damping), which the corrector cuts; it ends at the trivial
+branch point whose null vector phi the last step runs along (near a pitchfork the branch is
+x ~ z phi, and the four pitchforks of the two tongues have different null vectors) -- a step that
+cuts through x = 0 along none of them is refused and halved. A branch that passes a pitchfork
+into the symmetric image of the part just traced ends there (the rest is the image).
 
 Diagram assembly (:func:`trace_diagram`): the trivial branch (parametric cases) or the unique
 small-response branch at the range's start (primary cases), every branch emanating from a
 branch point, and every seed (multi-start Newton on the modulation equations, and equilibria
 from direct simulation passed in by the caller) that is not already on a traced branch. A
-branch is skipped when its start is the symmetric image (``ModulationSystem.symmetric_image``)
-of a traced one: it has the same amplitudes.
+branch is skipped when its start is a symmetric image (``symmetric_images`` or
+``symmetric_image`` of the system) of a traced one: it has the same amplitudes.
+
+The same code traces the full ODE's periodic responses
+(:class:`~tail_analysis.harmonic_balance.HarmonicBalanceSystem`): a system that provides
+``stability_eigenvalues`` (Floquet exponents) and ``peak_ue`` (its excursion, against the well
+edge) is used through them.
 """
 
 from __future__ import annotations
@@ -71,8 +96,8 @@ class ContinuationSettings:
     max_branches: int = param(40, description="branches per diagram before the search stops", ge=1)
     corrector_tol: float = param(1e-11, description="corrector convergence, scaled", gt=0.0)
     locate_tol: float = param(1e-12, description="special-point location tolerance, scaled arclength", gt=0.0)
-    escape_factor: float = param(1.25, description="stop a branch where a tail passes this multiple of its well edge",
-                                 gt=1.0)
+    escape_factor: float = param(1.25, description="stop a branch where a tail's excursion passes this multiple of "
+                                                   "its well edge", ge=1.0)
     switch_step: float = param(2e-3, description="h: first step onto a branch emanating from a branch point", gt=0.0)
     newton_starts: int = param(24, description="multi-start Newton seeds per parameter value", ge=0)
     newton_seed_values: int = param(6, description="parameter values at which multi-start Newton seeds are sought",
@@ -81,6 +106,13 @@ class ContinuationSettings:
     criticality_amplitude_ue: float = param(
         5.0, description="a pitchfork's criticality is read where its emanating branch reaches this tail amplitude",
         unit="ue", gt=0.0)
+    near_trivial_step_ue: float = param(
+        0.05, description="largest step while a branch is within criticality_amplitude_ue of the trivial solution "
+                          "(or 10 % of its amplitude, if larger): folds beside a pitchfork are resolved when their "
+                          "amplitudes differ by more", unit="ue", gt=0.0)
+    parameter_step_max: float = param(
+        0.02, description="largest parameter change per step, as a fraction of the range (two branch points or "
+                          "folds closer than this in the parameter and in amplitude can be missed)", gt=0.0)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -136,6 +168,10 @@ class Diagram:
     parameter_range: tuple[float, float]
     branches: list
     labels: tuple[str, ...]
+    #: full ODE only (:mod:`~tail_analysis.ode_continuation`): the trivial solution's instability
+    #: boundaries from its Floquet multipliers, and the grid step of their scan (Hz)
+    trivial_boundaries: list = dataclasses.field(default_factory=list)
+    scan_step_hz: float | None = None
 
     @property
     def special_points(self) -> list:
@@ -161,24 +197,47 @@ class Diagram:
                     xc = newton(system.rhs, system.jacobian, x, tol=1e-11, scale=max(1.0, np.abs(x).max()))
                 except ConvergenceError:
                     continue
-                jac = system.jacobian(xc)
-                if np.isfinite(jac).all() and (np.linalg.eigvals(jac).real < 0).all():
+                eig = _stability_eigenvalues(system, xc)
+                if np.isfinite(eig).all() and (eig.real < 0).all():
                     out.append((xc, system.amplitudes(xc), b.id))
         return out
 
 
+def _stability_eigenvalues(system, x: np.ndarray) -> np.ndarray:
+    """Eigenvalues whose real parts decide stability: of f_x for modulation equations, the Floquet exponents
+    for a system that provides ``stability_eigenvalues`` (harmonic balance of the full ODE)."""
+    own = getattr(system, "stability_eigenvalues", None)
+    if own is not None:
+        return own(x)
+    jac = system.jacobian(x)
+    return np.linalg.eigvals(jac) if np.isfinite(jac).all() else np.full(len(x), np.nan)
+
+
+def _images(system, x: np.ndarray) -> list:
+    """Images of x under the system's symmetries: ``symmetric_images`` if it has one (several symmetries),
+    else its one ``symmetric_image`` (or none)."""
+    many = getattr(system, "symmetric_images", None)
+    if many is not None:
+        return many(x)
+    img = system.symmetric_image(x)
+    return [] if img is None else [img]
+
+
 def _crossings(branch: Branch, value: float) -> list:
+    """States of ``branch`` at parameter ``value``: interpolated between bracketing points, or a point within
+    rounding of it (a branch that ends on the range's boundary ends there to the last few bits)."""
     lam = branch.parameter
+    tol = 1e-10 * max(1.0, abs(value))
     out = []
-    for k in range(len(lam) - 1):
-        lo, hi = lam[k] - value, lam[k + 1] - value
-        if lo == 0.0:
+    for k in range(len(lam)):
+        lo = lam[k] - value
+        if abs(lo) <= tol:
             out.append(branch.x[k])
-        elif lo * hi < 0.0:
-            w = lo / (lo - hi)
-            out.append((1 - w) * branch.x[k] + w * branch.x[k + 1])
-    if len(lam) and lam[-1] == value:
-        out.append(branch.x[-1])
+        elif k + 1 < len(lam):
+            hi = lam[k + 1] - value
+            if abs(hi) > tol and lo * hi < 0.0:
+                w = lo / (lo - hi)
+                out.append((1 - w) * branch.x[k] + w * branch.x[k + 1])
     return out
 
 
@@ -224,7 +283,14 @@ class Continuation:
             else:
                 limits.append(math.inf)
         self.amplitude_limits = np.array(limits)
+        self.n_tails = len(system.tails)
+        #: x = 0 solves the system at every parameter value (parametric excitation): pitchforks sit on it.
+        self.has_trivial = bool(np.abs(system.rhs(np.zeros(self.n))).max() == 0.0)
         self._cache: dict[float, ModulationSystem] = {}
+        self._null_cache: dict[float, np.ndarray] = {}
+        #: Scaled parameter values of the trivial solution's branch points, from a polynomial eigenproblem
+        #: (None: not available); the trivial branch is stepped so that no step holds two of them.
+        self.trivial_branch_points = self._trivial_branch_points() if self.has_trivial else None
 
     # -- scaled system -----------------------------------------------------------------------------
     def system_at(self, value: float) -> ModulationSystem:
@@ -295,11 +361,73 @@ class Continuation:
         raise ConvergenceError("corrector did not converge")
 
     def point(self, y: np.ndarray, border: np.ndarray) -> _Point:
-        """Tangent, eigenvalues and test functions at a point on the curve."""
+        """Tangent, stability eigenvalues and test functions at a point on the curve."""
         t, det = self.tangent(y, border)
         x, lam = self.unscale(y)
-        eig = np.linalg.eigvals(self.system_at(lam).jacobian(x))
-        return _Point(y, t, eig, det)
+        return _Point(y, t, _stability_eigenvalues(self.system_at(lam), x), det)
+
+    def excursions(self, x: np.ndarray) -> np.ndarray:
+        """Each oscillator's largest excursion (ue), against the model's validity: the system's ``peak_ue`` if
+        it has one (harmonic balance: the peak of the whole series), else the amplitudes (first order)."""
+        return getattr(self.base, "peak_ue", self.base.amplitudes)(x)
+
+    def _trivial_branch_points(self) -> list | None:
+        """Where f_x(0; lambda) is singular inside the range: the real eigenvalues of a matrix polynomial.
+
+        At x = 0 the Jacobian is a polynomial of degree <= 2 in the parameter for both systems (affine for the
+        modulation equations; the inertia omega^2 and tracking absorbers make it quadratic in the frequency for
+        the harmonic balance). It is fitted exactly from three values, checked at a fourth, and the quadratic
+        eigenproblem (A + B s + C s^2) v = 0 is solved through its companion form. A narrow instability
+        interval (a higher-order parametric tongue of the full ODE is a few mHz wide) can lie inside one
+        continuation step, where the sign of the test function changes twice; these values let the trivial
+        branch be stepped from one branch point to the next. None if the fit check fails.
+        """
+        zero = np.zeros(self.n)
+        mid, half = 0.5 * (self.lo + self.hi), 0.5 * (self.hi - self.lo)
+
+        def jac(s_value: float) -> np.ndarray:
+            return self.system_at(mid + half * s_value).jacobian(zero)
+
+        j_m, j_0, j_p = jac(-1.0), jac(0.0), jac(1.0)
+        a, b, c = j_0, 0.5 * (j_p - j_m), 0.5 * (j_p + j_m) - j_0
+        check = jac(0.5)
+        scale = max(float(np.abs(check).max()), 1e-300)
+        if np.abs(a + 0.5 * b + 0.25 * c - check).max() > 1e-9 * scale:
+            return None
+        n = self.n
+        left = np.block([[np.zeros((n, n)), np.eye(n)], [-a, -b]])
+        right = np.block([[np.eye(n), np.zeros((n, n))], [np.zeros((n, n)), c]])
+        from scipy.linalg import eigvals
+
+        with np.errstate(divide="ignore", invalid="ignore"):
+            roots = eigvals(left, right)
+        real = roots[np.isfinite(roots) & (np.abs(roots.imag) <= 1e-9) & (np.abs(roots.real) <= 1.0)].real
+        values = np.unique(np.round((mid + half * np.sort(real)) / self.ls, 14))
+        return [float(v) for v in values]
+
+    def _step_cap(self, p: _Point) -> float:
+        """Largest scaled step from ``p``: the parameter-step limit, and the fine steps near the trivial solution.
+
+        Within ``criticality_amplitude_ue`` of the trivial solution (where pitchforks are) steps are at most
+        ``near_trivial_step_ue``, so that the small folds beside a pitchfork and the branch's arrival at the
+        trivial solution are resolved; approaching that zone the step shrinks so as not to jump over it.
+        """
+        st = self.settings
+        t_lam = max(abs(float(p.t[-1])), 1e-300)
+        cap = st.parameter_step_max / t_lam
+        if self.trivial_branch_points and np.abs(p.y[:-1]).max() == 0.0:
+            # Along the trivial solution: end the step between the next branch point and the one after it.
+            ahead = sorted(abs(v - p.y[-1]) for v in self.trivial_branch_points
+                           if (v - p.y[-1]) * np.sign(p.t[-1]) > 1e-13)
+            if ahead:
+                reach = 0.5 * (ahead[0] + ahead[1]) if len(ahead) > 1 else 1.05 * ahead[0]
+                cap = min(cap, reach / t_lam)
+        elif self.has_trivial:
+            amp = float(self.excursions(p.y[:-1] * self.xs)[: self.n_tails].max())
+            if amp > 0.0:
+                near = max(st.near_trivial_step_ue, 0.1 * amp)
+                cap = min(cap, max(near, amp - st.criticality_amplitude_ue) / self.xs)
+        return cap
 
     # -- tracing -----------------------------------------------------------------------------------
     def trace(self, start: _Point, *, stop_at_known: Sequence[np.ndarray] = (), closed_check: bool = True,
@@ -320,12 +448,21 @@ class Continuation:
                 events.append(("max_points", len(points) - 1, points[-1]))
                 return points, events
             cur = points[-1]
+            ds = min(ds, self._step_cap(cur))
+            corner = None
             try:
                 y_new, iters = self.correct(cur.y + ds * cur.t, cur.t)
                 new = self.point(y_new, cur.t)
                 turn = math.acos(max(-1.0, min(1.0, float(new.t @ cur.t))))
                 jump = np.linalg.norm(y_new - cur.y)
                 ok = turn <= st.max_turn_rad and jump <= 2.0 * ds
+                if ok:
+                    # Back at the trivial solution: with the C1 quadratic damping a pitchfork's branch has a
+                    # corner at x = 0 (lambda - lambda_c ~ |z|), which the corrector cuts without a sign change
+                    # of the test functions; the branch ends at the branch point it reaches. A step that cuts
+                    # through x = 0 away from every known one is refused (halved).
+                    corner = self._through_origin(cur, new, ds, stop_at_known)
+                    ok = corner is not False
             except (ConvergenceError, np.linalg.LinAlgError):
                 ok = False
             if not ok:
@@ -343,15 +480,10 @@ class Continuation:
                     points.append(end)
                 events.append(("range_end", len(points) - 1, points[-1]))
                 return points, events
-            amps = self.base.amplitudes(new.y[:-1] * self.xs)
-            if (amps > self.amplitude_limits).any():
+            if (self.excursions(new.y[:-1] * self.xs) > self.amplitude_limits).any():
                 points.append(new)
                 events.append(("escape", len(points) - 1, new))
                 return points, events
-            # Back at the trivial solution: with the C1 quadratic damping a pitchfork's branch has a
-            # corner at x = 0 (lambda - lambda_c ~ |z|), which the corrector cuts without a sign change
-            # of the test functions; end the branch at the known branch point there.
-            corner = self._through_origin(cur, new, ds, stop_at_known)
             if corner is not None:
                 points.append(corner)
                 events.append(("branch_point", len(points) - 1, corner))
@@ -365,7 +497,8 @@ class Continuation:
                     continue
                 points.append(p)
                 events.append((kind, len(points) - 1, p))
-                if kind == "branch_point" and any(np.linalg.norm(p.y - k) < 1e-6 for k in stop_at_known):
+                if kind == "branch_point" and (any(np.linalg.norm(p.y - k) < 1e-6 for k in stop_at_known)
+                                               or self._into_image(cur, p, new)):
                     events.append(("known_branch_point", len(points) - 1, p))
                     stop = True
                     break
@@ -376,11 +509,16 @@ class Continuation:
                     and new.t @ start.t > 0.9:
                 events.append(("closed", len(points) - 1, new))
                 return points, events
-            if iters <= 3:
-                ds = min(st.step_max, 1.3 * ds)
+            ds = min(st.step_max, 1.3 * ds) if iters <= 3 else ds
 
-    def _through_origin(self, a: _Point, b: _Point, ds: float, known: Sequence[np.ndarray]) -> _Point | None:
-        """The known trivial branch point the segment a-b passes by, if it cuts through x = 0."""
+    def _through_origin(self, a: _Point, b: _Point, ds: float, known: Sequence[np.ndarray]) -> _Point | None | bool:
+        """The trivial branch point the segment a-b reaches, if it cuts through x = 0.
+
+        None: the segment does not pass by x = 0. Otherwise the known trivial branch point whose null
+        vector (of f_x at x = 0) the segment runs along -- near a pitchfork the branch is x ~ z phi, phi that
+        null vector, which tells the four pitchforks of the two instability tongues apart -- among those
+        within 2 ds in the parameter; ``False`` when none fits (the caller halves the step).
+        """
         xa, xb = a.y[:-1], b.y[:-1]
         d = xb - xa
         dd = float(d @ d)
@@ -393,12 +531,44 @@ class Continuation:
         if gap > 0.25 * min(np.linalg.norm(xa), np.linalg.norm(xb)):
             return None
         lam = a.y[-1] + w * (b.y[-1] - a.y[-1])
+        direction = d / math.sqrt(dd)
+        best, best_k = 0.9, None
         for k in known:
             if np.abs(k[:-1]).max() == 0.0 and abs(k[-1] - lam) <= 2.0 * ds:
-                # Tangent of the arriving branch: along the segment (the trivial branch's is e_lambda).
-                p = self.point(k, b.y - a.y)
-                return _Point(k, (b.y - a.y) / np.linalg.norm(b.y - a.y), p.eig, p.det)
-        return None
+                alignment = abs(float(self._trivial_null_vector(k) @ direction))
+                if alignment > best:
+                    best, best_k = alignment, k
+        if best_k is None:
+            return False
+        # Tangent of the arriving branch: along the segment (the trivial branch's is e_lambda).
+        p = self.point(best_k, b.y - a.y)
+        return _Point(best_k, (b.y - a.y) / np.linalg.norm(b.y - a.y), p.eig, p.det)
+
+    def _into_image(self, before: _Point, bp: _Point, after: _Point) -> bool:
+        """Does the curve continue past branch point ``bp`` into the symmetric image of the part just traced?
+
+        At a pitchfork whose emanating branch is being followed, the two halves meet at the branch point and
+        are images of each other under a symmetry that fixes it: the rest is the image (the branch ends there).
+        """
+        for img_bp, img_before in zip(_images(self.base, bp.y[:-1]), _images(self.base, before.y[:-1])):
+            if np.linalg.norm(img_bp - bp.y[:-1]) > 1e-9 * max(1.0, float(np.linalg.norm(bp.y))):
+                continue
+            mirrored = np.append(img_before, before.y[-1]) - bp.y
+            ahead = after.y - bp.y
+            norms = float(np.linalg.norm(mirrored) * np.linalg.norm(ahead))
+            if norms > 0.0 and float(mirrored @ ahead) / norms > 0.99:
+                return True
+        return False
+
+    def _trivial_null_vector(self, k: np.ndarray) -> np.ndarray:
+        """Unit null vector of f_x at the trivial branch point ``k`` (scaled y), cached."""
+        key = float(k[-1])
+        v = self._null_cache.get(key)
+        if v is None:
+            x, lam = self.unscale(k)
+            _, _, vt = np.linalg.svd(self.system_at(lam).jacobian(x))
+            v = self._null_cache[key] = vt[-1]
+        return v
 
     def _at(self, base: _Point, s: float) -> _Point:
         y, _ = self.correct(base.y + s * base.t, base.t)
@@ -460,8 +630,14 @@ class Continuation:
         return vt[-2:]
 
     def switch(self, bp: _Point, direction: np.ndarray) -> _Point | None:
-        """First point of the branch emanating from ``bp`` along ``direction`` (a unit null vector)."""
+        """First point of the branch emanating from ``bp`` along ``direction`` (a unit null vector).
+
+        Off the trivial solution the first step is at most half of ``near_trivial_step_ue``, so that a fold
+        beside the pitchfork is not stepped over.
+        """
         h = self.settings.switch_step
+        if np.abs(bp.y[:-1]).max() == 0.0:
+            h = min(h, 0.5 * self.settings.near_trivial_step_ue / self.xs)
         for _ in range(6):
             try:
                 y, _ = self.correct(bp.y + h * direction, direction, anchor=bp.y, offset=h)
@@ -486,14 +662,16 @@ def _hopf_pair(eig: np.ndarray) -> float | None:
 def _random_starts(system: ModulationSystem, count: int, rng: np.random.Generator) -> np.ndarray:
     """Random starts of the branch search.
 
-    Tail amplitudes uniform up to the well edge (small ones are reached from the trivial solution's branch
-    points anyway), absorber amplitudes log-uniform in 1e-2..1e3, phases uniform.
+    Tail amplitudes uniform up to the well edge (1000 ue for a tail without one: linear or hardening; small ones
+    are reached from the trivial solution's branch points anyway), absorber amplitudes log-uniform in 1e-2..1e3,
+    phases uniform.
     """
     n = system.n_oscillators
     amp = np.empty((n, count))
     for o, label in enumerate(system.labels()):
         if label in TAILS:
-            amp[o] = rng.uniform(0.0, system.plant.well_edge_ue(label), size=count)
+            edge = system.plant.well_edge_ue(label)
+            amp[o] = rng.uniform(0.0, edge if math.isfinite(edge) else 1000.0, size=count)
         else:
             amp[o] = 10.0 ** rng.uniform(-2.0, 3.0, size=count)
     phase = rng.uniform(0.0, 2 * math.pi, size=(n, count))
@@ -510,9 +688,9 @@ class _Builder:
         self.branches: list[Branch] = []
         self.bps: list[dict] = []  # {"y": scaled point, "covered": [unit directions], "done": bool, "sp": ...}
 
-    def image(self, y: np.ndarray) -> np.ndarray | None:
-        img = self.c.base.symmetric_image(y[:-1])
-        return None if img is None else np.append(img, y[-1])
+    def images(self, y: np.ndarray) -> list:
+        """Images of a scaled point under every symmetry of the system (same amplitudes)."""
+        return [np.append(img, y[-1]) for img in _images(self.c.base, y[:-1])]
 
     def register_bp(self, p: _Point, directions: Iterable[np.ndarray]) -> dict:
         for bp in self.bps:
@@ -520,31 +698,28 @@ class _Builder:
                 bp["covered"].extend(directions)
                 return bp
         # The symmetric image of a handled branch point only has image branches (same amplitudes).
-        img = self.image(p.y)
-        is_image = img is not None and np.linalg.norm(img - p.y) > 1e-6 and any(
-            np.linalg.norm(b["y"] - img) < 1e-6 for b in self.bps)
+        is_image = any(np.linalg.norm(img - p.y) > 1e-6 and any(np.linalg.norm(b["y"] - img) < 1e-6 for b in self.bps)
+                       for img in self.images(p.y))
         bp = {"y": p.y, "point": p, "covered": list(directions), "done": is_image, "sp": []}
         self.bps.append(bp)
         return bp
 
     def covered(self, bp: dict, d: np.ndarray) -> bool:
+        y = bp["y"]
         dirs = list(bp["covered"])
-        img_bp = self.image(bp["y"])
-        if img_bp is not None and np.linalg.norm(img_bp - bp["y"]) < 1e-6:
-            # The symmetric image of a covered direction is covered too (same amplitudes).
-            dirs += [self.image(v + bp["y"]) - bp["y"] for v in bp["covered"]]
+        for k, img in enumerate(self.images(y)):
+            if np.linalg.norm(img - y) < 1e-6:
+                # A symmetry that fixes the branch point maps a covered direction to a covered one.
+                dirs += [self.images(v + y)[k] - y for v in bp["covered"]]
         return any(float(d @ v) > 0.9 for v in dirs)
 
     def on_existing(self, x: np.ndarray, value: float) -> bool:
         """Tell whether equilibrium (x, value) is on a traced branch (or its symmetric image)."""
         c = self.c
         system = c.system_at(value)
-        candidates = [x]
-        img = system.symmetric_image(x)
-        if img is not None:
-            candidates.append(img)
+        candidates = [x] + _images(system, x)
         scale = c.xs
-        amps = [system.amplitudes(cand) for cand in candidates[:1]][0]
+        amps = system.amplitudes(x)
         for b in self.branches:
             for xi in _crossings(b, value):
                 # Cheap screen on the amplitudes (invariant under the symmetry) before a Newton refinement.
@@ -575,11 +750,23 @@ class _Builder:
             sp = SpecialPoint(kind, lk, xk, c.base.amplitudes(xk), bid, idx)
             branch.special.append(sp)
             if kind == "branch_point":
-                # Passing through covers both directions; arriving at a known one only the way back.
-                bp = self.register_bp(p, [-p.t] if id(p) in arrivals else [p.t, -p.t])
+                # Passing through covers both directions; arriving at a known one only the way back. The
+                # tangent at the branch point itself is ill-defined (the bordered matrix is singular there):
+                # the branch's direction is its neighbour's tangent (oriented along the trace) in the null space.
+                t = self._branch_direction(p, points[idx - 1] if idx > 0 else points[min(idx + 1, len(points) - 1)])
+                bp = self.register_bp(p, [-t] if id(p) in arrivals else [t, -t])
                 bp["sp"].append((branch, len(branch.special) - 1, idx))
         self.branches.append(branch)
         return branch
+
+    def _branch_direction(self, bp: _Point, neighbour: _Point) -> np.ndarray:
+        """Unit direction of a branch through branch point ``bp``: ``neighbour``'s tangent projected on the
+        two-dimensional null space of f_y there."""
+        t = neighbour.t
+        null = self.c.null_directions(bp.y)
+        v = null.T @ (null @ t)
+        norm = float(np.linalg.norm(v))
+        return v / norm if norm > 0.5 else t
 
     def trace_from(self, start: _Point, origin: str, both_ways: bool) -> None:
         known = [bp["y"] for bp in self.bps]
@@ -620,6 +807,9 @@ class _Builder:
                 first = c.switch(p0, direction)
                 if first is None:
                     continue
+                step = first.y - p0.y
+                if abs(float(step @ parent)) > 0.5 * np.linalg.norm(step):
+                    continue  # the corrector fell back onto the parent branch
                 bp["covered"].append(direction)
                 start = _Point(p0.y, direction, p0.eig, 0.0)
                 known = [b["y"] for b in self.bps]
@@ -687,12 +877,18 @@ class _Builder:
         # The side of the branch point on which the parent has the extra unstable eigenvalue.
         unstable_side = np.sign(lam[after] - lam[before]) * (1 if n_u[after] > n_u[before] else -1)
 
+        # On the symmetric subspace (the trivial solution of the parametric cases, u -> -u) a branch point is a
+        # symmetric pitchfork: the branches that meet there are one branch and its image, on one side. Halves
+        # on opposite sides (transcritical) are only possible off it; there they mean a bookkeeping error,
+        # reported as undecided ('').
+        symmetric = any(np.linalg.norm(img - bp["y"]) < 1e-12 for img in self.images(bp["y"]))
+
         def name(offsets: list) -> str:
             signs = {int(np.sign(s)) for s in offsets if abs(s) > 1e-13}
             if not signs:
                 return ""
             if len(signs) > 1:
-                return "transcritical"
+                return "" if symmetric else "transcritical"
             return "supercritical" if signs.pop() == unstable_side else "subcritical"
 
         for b, k, _ in bp["sp"]:
@@ -734,7 +930,7 @@ def trace_diagram(system: ModulationSystem, parameter: str, parameter_range: tup
         except ConvergenceError as err:
             raise ConvergenceError(f"{system.case.case}: no equilibrium at {parameter} = {lo:g} to start from: "
                                    f"{err}") from None
-        if (first.amplitudes(x) > cont.amplitude_limits).any():
+        if (cont.excursions(x) > cont.amplitude_limits).any():
             raise ConvergenceError(f"{system.case.case}: at {parameter} = {lo:g} the only response is beyond "
                                    f"{settings.escape_factor:g} x a tail's well edge (the model's validity); "
                                    "lower the excitation")
@@ -754,14 +950,15 @@ def trace_diagram(system: ModulationSystem, parameter: str, parameter_range: tup
             continue
         s = cont.system_at(float(value))
         try:
-            x = newton(s.rhs, s.jacobian, np.asarray(x0, dtype=float), scale=max(1.0, np.abs(x0).max()), max_iter=30)
+            x = newton(s.rhs, s.jacobian, np.asarray(x0, dtype=float), scale=max(1.0, np.abs(x0).max()), max_iter=30,
+                       stall_limit=1)
         except ConvergenceError:
             continue
         amps = s.amplitudes(x)
         if any(v == value and np.abs(a - amps).max() <= 1e-6 * max(cont.xs, amps.max()) for v, a in seen):
             continue
         seen.append((value, amps))
-        if (amps > cont.amplitude_limits).any() or builder.on_existing(x, float(value)):
+        if (cont.excursions(x) > cont.amplitude_limits).any() or builder.on_existing(x, float(value)):
             continue
         try:
             start = cont.start_point(x, float(value))

@@ -59,17 +59,21 @@ def classify(eigenvalues: np.ndarray, zero_tolerance: float = 1e-9) -> str:
     return "saddle"
 
 
-def newton(fun, jac, x0: np.ndarray, *, tol: float = 1e-10, max_iter: int = 40, scale: float = 1.0) -> np.ndarray:
+def newton(fun, jac, x0: np.ndarray, *, tol: float = 1e-10, max_iter: int = 40, scale: float = 1.0,
+           stall_limit: int | None = None) -> np.ndarray:
     """Damped Newton iteration for fun(x) = 0 (used for equilibria and for continuation correctors).
 
     Converged when the step is below ``tol * scale`` and the residual below
     ``tol * scale`` times the Jacobian's norm. The step is halved while the
     residual grows (up to 10 times), which keeps a start far from the root from
-    diverging. Raises :class:`ConvergenceError`.
+    diverging. ``stall_limit``: give up after that many consecutive iterations in which
+    no halving decreased the residual (a start stuck near a minimum of |f| that is no
+    root; multi-start seeds). Raises :class:`ConvergenceError`.
     """
     x = np.array(x0, dtype=float)
     r = fun(x)
     norm = np.linalg.norm(r)
+    stalled = 0
     for _ in range(max_iter):
         J = jac(x)
         if not (np.isfinite(J).all() and np.isfinite(norm)):
@@ -84,8 +88,13 @@ def newton(fun, jac, x0: np.ndarray, *, tol: float = 1e-10, max_iter: int = 40, 
             r_trial = fun(trial)
             n_trial = np.linalg.norm(r_trial)
             if np.isfinite(n_trial) and n_trial <= max(norm, 1e-300) * (1.0 - 1e-4 * lam) + 1e-12 * scale:
+                stalled = 0
                 break
             lam *= 0.5
+        else:
+            stalled += 1
+            if stall_limit is not None and stalled >= stall_limit:
+                raise ConvergenceError(f"Newton stalled at residual {norm:.3g} (no descent along the Newton step)")
         x, r, norm = trial, r_trial, n_trial
         if not np.isfinite(x).all():
             break

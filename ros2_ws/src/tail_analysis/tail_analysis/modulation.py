@@ -199,6 +199,9 @@ class _Coefficients:
     filter_in: np.ndarray     # c B_tail (PPF) or c B_tail conj(B_filter) (saturation), on filters
 
 
+_COEFFICIENT_FIELDS = tuple(f.name for f in dataclasses.fields(_Coefficients))
+
+
 class ModulationSystem:
     """The modulation equations of one case at one operating point: x' = f(x).
 
@@ -442,13 +445,13 @@ class ModulationSystem:
         rates = self._rates.get(name)
         if rates is None:
             rates = self._rates[name] = self._build(self.case, rate_of=name)
-        out = copy.copy(self)
+        out = object.__new__(ModulationSystem)
+        out.__dict__.update(self.__dict__)
         out.case = copy.copy(self.case)
         object.__setattr__(out.case, name, float(value))
-        out._coefficients = _Coefficients(**{f.name: getattr(self._coefficients, f.name)
-                                             + delta * getattr(rates, f.name)
-                                             for f in dataclasses.fields(_Coefficients)})
-        out._rates = self._rates
+        base = self._coefficients
+        out._coefficients = _Coefficients(*[getattr(base, f) + delta * getattr(rates, f)
+                                            for f in _COEFFICIENT_FIELDS])
         return out
 
     # -- outputs -------------------------------------------------------------------------------
@@ -478,6 +481,21 @@ class ModulationSystem:
             y[2 * len(self.tails):] *= -1.0
             return y
         return None
+
+    def symmetric_images(self, x: np.ndarray) -> list:
+        """Images under every symmetry: :meth:`symmetric_image`, and for the saturation absorbers with two free
+        tails each filter flipped alone (u_f1 -> -u_f1 leaves the equations unchanged: the tail force is
+        quadratic in u_f, the filter's input linear in it)."""
+        img = self.symmetric_image(x)
+        if img is None:
+            return []
+        out = [img]
+        if self.case.control == "saturation" and len(self.tails) == 2:
+            for f in range(2):
+                y = np.asarray(x, dtype=float).copy()
+                y[2 * (2 + f): 2 * (3 + f)] *= -1.0
+                out.append(y)
+        return out
 
     def time_series(self, x: np.ndarray, t_s: np.ndarray) -> np.ndarray:
         """First-order approximation u_o(t) = p_o cos(omega t) + q_o sin(omega t), shape (m, len(t))."""

@@ -21,7 +21,8 @@ __all__ = ["PARAMETER_AXIS", "plot_diagrams", "plot_overlay", "plot_basin_map"]
 PARAMETER_AXIS = {"frequency_hz": "excitation frequency (Hz)", "amplitude_g": "excitation amplitude F (g)",
                   "gain": "control gain G"}
 ROMAN = ("i", "ii", "iii", "iv", "v", "vi", "vii", "viii")
-MARKERS = {"fold": ("o", "saddle-node"), "branch_point": ("s", "pitchfork"), "hopf": ("^", "Hopf")}
+MARKERS = {"fold": ("o", "saddle-node"), "branch_point": ("s", "pitchfork"),
+           "hopf": ("*", "Hopf (ODE: Neimark-Sacker)")}
 
 
 def _figure(n_panels: int):
@@ -36,7 +37,7 @@ def _figure(n_panels: int):
     return plt, fig, axes.ravel()
 
 
-def _draw(ax, diagram: Diagram, column: int, color, label: str | None) -> None:
+def _draw(ax, diagram: Diagram, column: int, color, label: str | None, width: float = 1.0, alpha: float = 1.0) -> None:
     for branch in diagram.branches:
         lam, amp, stable = branch.parameter, branch.amplitudes_ue[:, column], branch.stable
         # Split into runs of equal stability; neighbouring runs share their end point.
@@ -46,30 +47,50 @@ def _draw(ax, diagram: Diagram, column: int, color, label: str | None) -> None:
         for a, b in zip(starts, stops):
             seg = slice(max(a - 1, 0), b)
             ax.plot(lam[seg], amp[seg], color=color, linestyle="-" if stable[a] else "--",
-                    linewidth=1.6 if stable[a] else 1.0, label=label)
+                    linewidth=width * (1.6 if stable[a] else 1.0), alpha=alpha, label=label)
             label = None
         for sp in branch.special:
             if sp.kind in MARKERS:
-                ax.plot(sp.parameter, sp.amplitudes_ue[column], MARKERS[sp.kind][0], color=color,
+                ax.plot(sp.parameter, sp.amplitudes_ue[column], MARKERS[sp.kind][0], color=color, alpha=alpha,
                         markerfacecolor="none" if sp.criticality == "subcritical" else color, markersize=6)
 
 
 def plot_diagrams(diagrams: Sequence[Diagram], labels: Sequence[str], path: str | pathlib.Path,
-                  title: str = "", overlay=None) -> pathlib.Path:
+                  title: str = "", overlay=None, ode: Sequence[Diagram] | None = None, sweeps=None,
+                  note: str = "", modulated: Sequence[Sequence] | None = None) -> pathlib.Path:
     """Draw one or more diagrams of the same case and parameter to ``path`` (PNG).
 
     Legend: line styles (stable/unstable), markers (filled: saddle-node, supercritical
     pitchfork, Hopf; open square: subcritical pitchfork) and one colour per diagram.
-    ``overlay`` is a callable ``overlay(ax, column)`` drawing simulation results on each panel.
+    ``ode``: the full ODE's diagrams of the same curves (harmonic balance), drawn in the same colours with
+    thick lines over the first-order ones (thin, translucent); ``sweeps``: a
+    :class:`~tail_analysis.census.SweepResult` of the same curves (one sweep id per curve; triangles
+    up/down); ``overlay``: a callable ``overlay(ax, column)`` drawing more on each panel; ``note``: a line
+    under the title (e.g. the continuation window); ``modulated``: per curve, the families of modulated
+    responses (:class:`~tail_analysis.modulated_responses.ModulatedBranch`) whose amplitude envelope
+    (smallest and largest amplitude over the modulation) is drawn dotted.
     """
     if not diagrams:
         raise ValueError("nothing to plot: no diagram")
     names = diagrams[0].labels
     plt, fig, axes = _figure(len(names))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    thin = ode is not None
     for j, (d, lab) in enumerate(zip(diagrams, labels)):
+        color = colors[j % len(colors)]
         for col, ax in enumerate(axes[: len(names)]):
-            _draw(ax, d, col, colors[j % len(colors)], lab if col == 0 else None)
+            _draw(ax, d, col, color, lab if col == 0 else None, width=0.7 if thin else 1.0, alpha=0.45 if thin else 1.0)
+            if ode is not None:
+                _draw(ax, ode[j], col, color, None, width=1.4)
+            for fam in (modulated[j] if modulated is not None else ()):
+                for env in (fam.envelope_min_ue, fam.envelope_max_ue):
+                    ax.plot(fam.parameter, env[:, col], ":", color=color, linewidth=1.2)
+            if sweeps is not None:
+                for direction, marker in (("up", "^"), ("down", "v")):
+                    rows = (sweeps.sweep_id == j) & (sweeps.direction == direction) & ~sweeps.escaped
+                    if col < sweeps.amplitudes_ue.shape[1]:
+                        ax.plot(sweeps.parameter[rows], sweeps.amplitudes_ue[rows, col], marker, color=color,
+                                markersize=3.5, linestyle="", markerfacecolor="none")
     unit = {n: ("ue" if not n.endswith("absorber") else "filter units") for n in names}
     for col, (ax, name) in enumerate(zip(axes, names)):
         if overlay is not None:
@@ -87,13 +108,22 @@ def plot_diagrams(diagrams: Sequence[Diagram], labels: Sequence[str], path: str 
 
     handles += [Line2D([], [], color="k", linestyle="-", label="stable"),
                 Line2D([], [], color="k", linestyle="--", label="unstable")]
+    if ode is not None:
+        handles += [Line2D([], [], color="k", linewidth=0.7, alpha=0.45, label="first order (multiple scales)"),
+                    Line2D([], [], color="k", linewidth=2.2, label="full ODE (harmonic balance, Floquet)")]
+    if modulated is not None and any(modulated):
+        handles.append(Line2D([], [], color="k", linestyle=":", label="modulated response: envelope (first order)"))
+    if sweeps is not None:
+        handles += [Line2D([], [], color="k", marker="^", markerfacecolor="none", linestyle="",
+                           label="ODE sweep up"),
+                    Line2D([], [], color="k", marker="v", markerfacecolor="none", linestyle="", label="ODE sweep down")]
     for kind, (marker, text) in MARKERS.items():
         handles.append(Line2D([], [], color="k", marker=marker, linestyle="", label=text))
     handles.append(Line2D([], [], color="k", marker="s", markerfacecolor="none", linestyle="",
                           label="subcritical pitchfork"))
     axes[0].legend(handles=handles, fontsize=7, loc="best")
-    if title:
-        fig.suptitle(title)
+    if title or note:
+        fig.suptitle(title + (f"\n{note}" if note else ""), fontsize=10)
     fig.tight_layout()
     path = pathlib.Path(path)
     fig.savefig(path, dpi=110)

@@ -3,11 +3,19 @@
 Three console scripts, each taking a preset name from ``config/response_presets.yaml``
 (or ``--presets FILE``):
 
-* ``response_curves PRESET``: continuation of every curve of the preset (e.g. ``fig3_2``: the
-  parametric frequency response for increasing cubic-feedback gains), written as
-  ``PRESET.csv`` (one row per point: curve, branch, parameter, amplitude of every tail and
-  absorber, stability, unstable eigenvalues), ``PRESET_bifurcations.csv`` (folds, branch points
-  with criticality, Hopf points), ``PRESET.npz`` and ``PRESET.png``.
+* ``response_curves PRESET [--theory-only] [--sweeps] [--modulated]``: continuation of every curve
+  of the preset (e.g. ``fig3_2``: the parametric frequency response for increasing cubic-feedback
+  gains) -- the first-order theory and the full ODE (harmonic balance with Floquet stability,
+  :mod:`~tail_analysis.ode_continuation`) on one plot, with the continuation window and
+  the branches it cuts stated on it -- written as ``PRESET.csv`` (first order, one row per point:
+  curve, branch, parameter, amplitude of every tail and absorber, stability, unstable
+  eigenvalues), ``PRESET_bifurcations.csv`` (folds, branch points with criticality, Hopf points),
+  ``PRESET.npz``, ``PRESET.png``, ``PRESET_ode.csv`` / ``PRESET_ode_bifurcations.csv`` (the full
+  ODE's curves with peaks and largest Floquet exponent; its bifurcations and the trivial
+  solution's Floquet boundaries) and ``PRESET_discrepancy.csv`` (per first-order branch, the
+  largest difference from the ODE, printed too). ``--sweeps`` adds the preset's simulated up/down
+  sweeps to the plot (``PRESET_sweep.csv``; minutes), ``--modulated`` the amplitude envelopes of
+  the modulated responses born at the first-order Hopf points (``PRESET_modulated.csv``).
 * ``attractor_census PRESET``: the census at one (F, Omega): attractors with basin fractions
   and amplitudes (``PRESET_attractors.csv``, printed), the per-initial-condition labels
   (``PRESET_census.npz``) and the basin map of the (u1, u2) slice (``PRESET_basins.png``);
@@ -39,10 +47,14 @@ from tail_common.resources import package_config_path
 from .census import SimulationSettings, census, initial_grid, initial_random, sweep
 from .continuation import ContinuationSettings, Diagram, trace_diagram
 from .equilibria import solve_equilibrium
+from .harmonic_balance import HarmonicBalanceSettings
+from .modulated_responses import ModulatedSettings, continue_from_hopf
 from .modulation import PARAMETERS, CaseConfig, ModulationSystem
+from .ode_continuation import OdeSettings, theory_discrepancy, trace_ode_diagram
 
-__all__ = ["Preset", "load_presets", "default_presets_path", "run_curves", "run_census", "run_sweeps",
-           "run_overlay", "write_diagrams", "compare"]
+__all__ = ["Preset", "load_presets", "default_presets_path", "run_curves", "run_ode_curves", "run_census",
+           "run_sweeps", "run_overlay", "run_modulated", "write_diagrams", "write_ode_outputs", "window_summary",
+           "compare"]
 
 
 def default_presets_path() -> pathlib.Path:
@@ -66,10 +78,12 @@ class Preset:
     sweep_values: tuple            # up-sweep steps (overlay, --sweep)
     grid: Mapping[str, Any]        # basin-map slice
     random_initial: int
+    ode: OdeSettings = OdeSettings()                                    # full-ODE diagram (response_curves)
+    harmonic_balance: HarmonicBalanceSettings = HarmonicBalanceSettings()
 
 
 _PRESET_KEYS = {"description", "case", "parameter", "range", "base", "curves", "continuation", "simulation", "start",
-                "census_points", "sweep", "grid", "random_initial"}
+                "census_points", "sweep", "grid", "random_initial", "ode", "harmonic_balance"}
 
 
 def _preset(name: str, data: Mapping[str, Any]) -> Preset:
@@ -121,7 +135,10 @@ def _preset(name: str, data: Mapping[str, Any]) -> Preset:
                                 require_all=False),
         start=start, census_points=tuple(float(v) for v in data.get("census_points", ())), sweep_values=sweep_values,
         grid=dict(data.get("grid", {"right_ue": [-200.0, 200.0], "left_ue": [-600.0, 600.0], "points": [24, 24]})),
-        random_initial=int(data.get("random_initial", 0)))
+        random_initial=int(data.get("random_initial", 0)),
+        ode=from_mapping(OdeSettings, data.get("ode", {}), where=f"{where}.ode", require_all=False),
+        harmonic_balance=from_mapping(HarmonicBalanceSettings, data.get("harmonic_balance", {}),
+                                      where=f"{where}.harmonic_balance", require_all=False))
 
 
 def load_presets(path: str | pathlib.Path | None = None) -> dict[str, Preset]:
@@ -164,6 +181,13 @@ def run_curves(plant, preset: Preset, seeds: Sequence = ()) -> list[Diagram]:
                                    f"{preset.parameter_range[1]:g}]")
         diagrams.append(d)
     return diagrams
+
+
+def run_ode_curves(plant, preset: Preset, theory: Sequence[Diagram]) -> list[Diagram]:
+    """The full ODE's diagram of every curve of the preset (harmonic balance + Floquet), seeded by ``theory``."""
+    return [trace_ode_diagram(plant, case, preset.parameter, preset.parameter_range, preset.continuation,
+                              preset.harmonic_balance, preset.ode, theory=th)
+            for (_, case), th in zip(preset.curves, theory)]
 
 
 def run_census(plant, preset: Preset, case: CaseConfig | None = None, value: float | None = None):
@@ -224,9 +248,43 @@ def run_overlay(plant, preset: Preset):
 
 
 # -- outputs -------------------------------------------------------------------------------------------
+def window_summary(diagrams: Sequence[Diagram]) -> str:
+    """One line for the plot: the continuation window and how many branches it cuts."""
+    d = diagrams[0]
+    lo, hi = d.parameter_range
+    cut = sum(1 for dd in diagrams for b in dd.branches
+              if np.abs(b.x).max() > 0.0 and any(sp.kind == "range_end" for sp in b.special))
+    unit = {"frequency_hz": "Hz", "amplitude_g": "g", "gain": ""}[d.parameter_name]
+    ends = "every nontrivial branch closes or leaves the well inside it" if cut == 0 else \
+        f"{cut} nontrivial branch(es) end at its edge"
+    return f"continuation window {lo:g}-{hi:g} {unit}: {ends}"
+
+
+def run_modulated(diagrams: Sequence[Diagram], settings: ModulatedSettings = ModulatedSettings(max_points=20)):
+    """Per diagram, the families of modulated responses from its distinct Hopf points (symmetric images once),
+    and the lines reporting the ones that could not be started."""
+    families, notes = [], []
+    for d in diagrams:
+        seen, mine = [], []
+        for h in d.bifurcations("hopf"):
+            if any(abs(h.parameter - v) < 1e-6 and np.allclose(h.amplitudes_ue, a, atol=1e-6) for v, a in seen):
+                continue
+            seen.append((h.parameter, h.amplitudes_ue))
+            try:
+                mine.append(continue_from_hopf(d, h, settings))
+            except (ConvergenceError, np.linalg.LinAlgError) as err:
+                notes.append(f"  modulated responses from the Hopf point at {d.parameter_name} = {h.parameter:.6g}: "
+                             f"not started ({err})")
+        families.append(mine)
+    return families, notes
+
+
 def write_diagrams(diagrams: Sequence[Diagram], labels: Sequence[str], out: pathlib.Path, name: str,
-                   title: str = "") -> list[pathlib.Path]:
-    """CSV, bifurcation CSV, NPZ and PNG of the diagrams."""
+                   title: str = "", ode: Sequence[Diagram] | None = None, sweeps=None,
+                   modulated: Sequence | None = None) -> list[pathlib.Path]:
+    """CSV, bifurcation CSV, NPZ and PNG of the (first-order) diagrams; the plot also draws the full ODE's
+    diagrams ``ode``, simulated ``sweeps`` and the modulated responses' envelopes ``modulated`` when given
+    (these last also in ``NAME_modulated.csv``)."""
     from .plots import plot_diagrams
 
     out.mkdir(parents=True, exist_ok=True)
@@ -261,8 +319,67 @@ def write_diagrams(diagrams: Sequence[Diagram], labels: Sequence[str], out: path
         w.writerows(brows)
     np.savez(paths[2], parameter_name=par, curve_labels=np.array(list(labels)), oscillators=np.array(names),
              **{k: np.array(v) for k, v in arrays.items()})
-    plot_diagrams(diagrams, labels, paths[3], title=title)
+    note = window_summary(list(diagrams) + list(ode or []))
+    plot_diagrams(diagrams, labels, paths[3], title=title, ode=ode, sweeps=sweeps, note=note, modulated=modulated)
+    if modulated is not None:
+        paths.append(out / f"{name}_modulated.csv")
+        with open(paths[-1], "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["curve", "hopf_" + par, par, "period_s", "stable",
+                        *(f"{n}_envelope_min_ue" for n in names), *(f"{n}_envelope_max_ue" for n in names)])
+            for fams, lab in zip(modulated, labels):
+                for f in fams:
+                    for k in range(len(f.parameter)):
+                        w.writerow([lab, f"{f.hopf.parameter:.8g}", f"{f.parameter[k]:.8g}", f"{f.period_s[k]:.6g}",
+                                    int(f.stable[k]), *(f"{v:.6g}" for v in f.envelope_min_ue[k]),
+                                    *(f"{v:.6g}" for v in f.envelope_max_ue[k])])
     return paths
+
+
+def write_ode_outputs(theory: Sequence[Diagram], ode: Sequence[Diagram], labels: Sequence[str], out: pathlib.Path,
+                      name: str) -> tuple[list[pathlib.Path], dict]:
+    """The full ODE's curves (``NAME_ode.csv``), bifurcations and trivial-solution boundaries
+    (``NAME_ode_bifurcations.csv``) and the theory-against-ODE table per first-order branch
+    (``NAME_discrepancy.csv``). Returns (paths, {label: [BranchDiscrepancy, ...]})."""
+    out.mkdir(parents=True, exist_ok=True)
+    names = ode[0].labels
+    par = ode[0].parameter_name
+    amp_cols = [f"{n}_amplitude_ue" for n in names]
+    paths = [out / f"{name}_ode.csv", out / f"{name}_ode_bifurcations.csv", out / f"{name}_discrepancy.csv"]
+    with open(paths[0], "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["curve", "branch", par, *amp_cols, *(f"{n}_peak_ue" for n in names), "stable", "n_unstable",
+                    "largest_floquet_exponent_per_s"])
+        for d, lab in zip(ode, labels):
+            for b in d.branches:
+                for k in range(len(b.parameter)):
+                    w.writerow([lab, b.id, f"{b.parameter[k]:.10g}", *(f"{a:.8g}" for a in b.amplitudes_ue[k]),
+                                *(f"{a:.8g}" for a in d.system.peak_ue(b.x[k])), int(b.stable[k]),
+                                int(b.n_unstable[k]), f"{b.eigenvalues[k].real.max():.6g}"])
+    with open(paths[1], "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["curve", "branch", "kind", "criticality", "local_criticality", par, *amp_cols])
+        for d, lab in zip(ode, labels):
+            for sp in d.bifurcations():
+                w.writerow([lab, sp.branch, sp.kind, sp.criticality, sp.local_criticality, f"{sp.parameter:.10g}",
+                            *(f"{a:.8g}" for a in sp.amplitudes_ue)])
+            for tb in d.trivial_boundaries:
+                w.writerow([lab, 0, f"trivial_{tb.kind}", "unstable above" if tb.unstable_above else "unstable below",
+                            "", f"{tb.parameter:.10g}", *(["0"] * len(names))])
+    tables = {}
+    with open(paths[2], "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["curve", "theory_branch", "points", "matched", "stable_matched", "max_relative_difference",
+                    f"at_{par}", "max_relative_difference_stable", f"stable_at_{par}",
+                    "max_relative_difference_stable_above_20_percent_of_peak"])
+        for th, d, lab in zip(theory, ode, labels):
+            rows = theory_discrepancy(th, d)
+            tables[lab] = rows
+            for r in rows:
+                w.writerow([lab, r.branch, r.points, r.matched, r.stable_matched, f"{r.max_relative:.6g}",
+                            f"{r.at_parameter:.8g}", f"{r.max_relative_stable:.6g}", f"{r.at_parameter_stable:.8g}",
+                            f"{r.max_relative_stable_large:.6g}"])
+    return paths, tables
 
 
 def _write_census(result, shape, out: pathlib.Path, name: str) -> list[pathlib.Path]:

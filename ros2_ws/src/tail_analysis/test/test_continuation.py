@@ -58,7 +58,9 @@ def test_cubic_velocity_feedback_turns_the_subcritical_pitchfork_supercritical_a
     # ...but the lowest one, where the trivial solution is lost on an up sweep, changes its nature.
     assert pitchforks(open_loop)[lowest] == "subcritical"
     assert pitchforks(high)[lowest] == "supercritical"
-    # Open loop: the branch from it folds back within a few ue (a hard onset); with G = 1e-6 it grows stably.
+    # Open loop: the branch from it folds back within a few ue (a hard onset); with G = 1e-6 it grows stably
+    # beyond a fold pair under 2 ue (resolved by the 0.05-ue steps near the trivial solution; the pair vanishes
+    # at a cusp slightly above this gain).
 
     def emanating(d):
         (b,) = [b for b in d.branches if np.abs(b.x[0]).max() == 0.0
@@ -68,10 +70,13 @@ def test_cubic_velocity_feedback_turns_the_subcritical_pitchfork_supercritical_a
 
     b_open, b_high = emanating(open_loop), emanating(high)
     assert any(sp.kind == "fold" and sp.amplitudes_ue.max() < 5.0 for sp in b_open.special)
-    assert not any(sp.kind == "fold" and sp.amplitudes_ue.max() < 20.0 for sp in b_high.special)
-    # Stable from the pitchfork up to 20 ue (the pitchfork itself is nonhyperbolic).
-    first_big = int(np.argmax(b_high.amplitudes_ue.max(axis=1) >= 20.0))
-    assert first_big > 1 and b_high.stable[1:first_big].all()
+    small_folds = [sp for sp in b_high.special if sp.kind == "fold" and sp.amplitudes_ue.max() < 20.0]
+    assert len(small_folds) == 2 and all(sp.amplitudes_ue.max() < 2.0 for sp in small_folds)
+    assert abs(small_folds[0].parameter - small_folds[1].parameter) < 1e-5
+    # Stable from beyond the fold pair up to 20 ue.
+    amp = b_high.amplitudes_ue.max(axis=1)
+    rows = (amp > 2.0) & (amp < 20.0) & (np.arange(len(amp)) < int(np.argmax(amp >= 20.0)))
+    assert rows.sum() > 5 and b_high.stable[rows].all()
     # The band of nontrivial response narrows and the amplitudes fall as the gain grows.
     bands = [_band_hz(d) for d in (open_loop, mid, high)]
     # (bounded below by the pitchforks of the trivial solution, which no cubic gain moves)
@@ -171,7 +176,7 @@ def test_unknown_preset_through_the_installed_command(tmp_path):
 
 
 def test_response_curves_command_writes_data_and_plot(tmp_path):
-    assert main_curves(["fig5_4", "--output-dir", str(tmp_path)]) == 0
+    assert main_curves(["fig5_4", "--theory-only", "--output-dir", str(tmp_path)]) == 0
     rows = list(csv.DictReader(open(tmp_path / "fig5_4.csv")))
     assert {r["curve"] for r in rows} == {"(a) G = 0", "(b) G = 5", "(c) G = 11"}
     # Linear velocity feedback lowers the response at every forcing: compare the curves at F = 3.3 g.

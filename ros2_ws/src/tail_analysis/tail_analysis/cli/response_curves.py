@@ -18,9 +18,12 @@ from ..response_curves import (
     load_presets,
     run_census,
     run_curves,
+    run_modulated,
+    run_ode_curves,
     run_overlay,
     run_sweeps,
     write_diagrams,
+    write_ode_outputs,
 )
 
 __all__ = ["main_curves", "main_census", "main_overlay"]
@@ -61,16 +64,50 @@ def _run(prog: str, doc: str, argv, body, extra=None) -> int:
     return 0
 
 
+def _bifurcation_lines(d, parameter: str):
+    for sp in d.bifurcations():
+        crit = f" ({sp.criticality})" if sp.criticality else ""
+        amps = ", ".join(f"{a:.4g}" for a in sp.amplitudes_ue)
+        yield f"  {sp.kind}{crit} at {parameter} = {sp.parameter:.6g}: amplitudes ({amps}) ue"
+
+
 def _curves_body(plant, preset, out, args):
     diagrams = run_curves(plant, preset)
     labels = [lab for lab, _ in preset.curves]
-    paths = write_diagrams(diagrams, labels, out, preset.name, title=preset.description)
-    for d, lab in zip(diagrams, labels):
-        yield f"{preset.name} {lab}: {len(d.branches)} branches"
-        for sp in d.bifurcations():
-            crit = f" ({sp.criticality})" if sp.criticality else ""
-            amps = ", ".join(f"{a:.4g}" for a in sp.amplitudes_ue)
-            yield f"  {sp.kind}{crit} at {preset.parameter} = {sp.parameter:.6g}: amplitudes ({amps}) ue"
+    ode = None if args.theory_only else run_ode_curves(plant, preset, diagrams)
+    sweeps = run_sweeps(plant, preset) if args.sweeps else None
+    modulated, notes = run_modulated(diagrams) if args.modulated else (None, [])
+    paths = write_diagrams(diagrams, labels, out, preset.name, title=preset.description, ode=ode, sweeps=sweeps,
+                           modulated=modulated)
+    tables: dict = {}
+    if ode is not None:
+        ode_paths, tables = write_ode_outputs(diagrams, ode, labels, out, preset.name)
+        paths += ode_paths
+    if sweeps is not None:
+        paths.append(_write_sweeps(sweeps, out, preset.name))
+    for i, (d, lab) in enumerate(zip(diagrams, labels)):
+        yield f"{preset.name} {lab}: first order, {len(d.branches)} branches"
+        yield from _bifurcation_lines(d, preset.parameter)
+        for f in (modulated[i] if modulated is not None else ()):
+            yield (f"  modulated responses from the Hopf point at {preset.parameter} = {f.hopf.parameter:.6g}: "
+                   f"{len(f.parameter)} orbits over {f.parameter.min():.5g}-{f.parameter.max():.5g}, period "
+                   f"{f.period_s.min():.3g}-{f.period_s.max():.3g} s, right tail between "
+                   f"{f.envelope_min_ue[:, 0].min():.3g} and {f.envelope_max_ue[:, 0].max():.3g} ue, "
+                   f"{int(f.stable.sum())} stable; ended: {f.end}")
+        if ode is None:
+            continue
+        yield f"{preset.name} {lab}: full ODE, {len(ode[i].branches)} branches"
+        yield from _bifurcation_lines(ode[i], preset.parameter)
+        for tb in ode[i].trivial_boundaries:
+            yield (f"  trivial solution, {tb.kind.replace('_', ' ')} at {preset.parameter} = {tb.parameter:.6g} "
+                   f"(|mu| = 1; unstable {'above' if tb.unstable_above else 'below'})")
+        for r in tables[lab]:
+            stable = (f"{100 * r.max_relative_stable:.2f} % on its stable part (at {r.at_parameter_stable:.5g}; "
+                      f"{100 * r.max_relative_stable_large:.2f} % where above 20 % of its peak)" if r.stable_matched
+                      else "no stable part")
+            yield (f"  first order vs ODE, branch {r.branch}: largest difference {100 * r.max_relative:.2f} % "
+                   f"(at {preset.parameter} = {r.at_parameter:.5g}), {stable}; {r.matched}/{r.points} points matched")
+    yield from notes
     yield "wrote " + ", ".join(str(p) for p in paths)
 
 
@@ -130,9 +167,23 @@ def _overlay_body(plant, preset, out, args):
 
 
 def main_curves(argv=None) -> int:
-    """``response_curves PRESET``: continuation curves, bifurcations, CSV/NPZ/PNG."""
-    return _run("response_curves", "Response curves and bifurcations of a preset (multiple scales + continuation).",
-                argv, _curves_body)
+    """``response_curves PRESET [--theory-only] [--sweeps] [--modulated]``: first-order and full-ODE curves.
+
+    Bifurcations, CSV/NPZ/PNG and the theory-against-ODE table; ``--sweeps`` adds the preset's simulated up/down
+    sweeps, ``--modulated`` the modulated responses from the first-order Hopf points.
+    """
+
+    def extra(p):
+        p.add_argument("--theory-only", action="store_true",
+                       help="first-order curves only (no harmonic-balance continuation of the full ODE)")
+        p.add_argument("--sweeps", action="store_true",
+                       help="also run the preset's up/down sweeps of the full ODE and draw them (minutes)")
+        p.add_argument("--modulated", action="store_true",
+                       help="also continue the modulated responses from every Hopf point of the first-order curves "
+                            "and draw their amplitude envelopes (about a second per orbit)")
+
+    return _run("response_curves", "Response curves and bifurcations of a preset: first order (multiple scales), "
+                "the full ODE (harmonic balance, Floquet) and optionally simulated sweeps.", argv, _curves_body, extra)
 
 
 def main_census(argv=None) -> int:

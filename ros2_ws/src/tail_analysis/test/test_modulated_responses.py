@@ -1,0 +1,58 @@
+"""Modulated responses: periodic orbits of the modulation equations born at a Hopf point, checked by direct integration."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from tail_analysis.continuation import ContinuationSettings, trace_diagram
+from tail_analysis.modulated_responses import ModulatedSettings, continue_from_hopf
+from tail_analysis.modulation import CaseConfig, ModulationSystem
+from tail_common.parameters import load_plant_parameters
+
+
+PLANT = load_plant_parameters()
+# Saturation absorbers tuned 2 rad/s below half the excitation: the saturated state has Hopf points (ch. 7, Fig 7.5).
+CASE = CaseConfig(case="primary_saturation", amplitude_g=0.33, frequency_hz=9.0, gain=1.0, absorber_damping_ratio=0.2,
+                  absorber_offset_rad_s=-2.0)
+
+
+@pytest.fixture(scope="module")
+def family():
+    theory = trace_diagram(ModulationSystem(PLANT, CASE), "frequency_hz", (8.9, 9.4),
+                           ContinuationSettings(newton_seed_values=3))
+    # The Hopf point of the symmetric saturated state (both tails at the same amplitude) near 9.1 Hz.
+    (hopf,) = [sp for sp in theory.bifurcations("hopf") if abs(sp.amplitudes_ue[0] - sp.amplitudes_ue[1]) < 0.01
+               and 9.0 < sp.parameter < 9.2][:1]
+    return theory, hopf, continue_from_hopf(theory, hopf, ModulatedSettings(max_points=4))
+
+
+def test_the_family_starts_at_the_hopf_point_with_the_hopf_period(family):
+    theory, hopf, fam = family
+    eig = np.linalg.eigvals(theory.system.at("frequency_hz", hopf.parameter).jacobian(hopf.x))
+    beta = abs(eig[np.argmin(np.abs(eig.real))].imag)
+    # The first orbit (0.5 ue along the critical eigenvector) sits O(eps^2) off the Hopf point.
+    assert fam.parameter[0] == pytest.approx(hopf.parameter, abs=5e-3)
+    assert fam.period_s[0] == pytest.approx(2 * math.pi / beta, rel=0.01)
+    # Near the Hopf point the envelope is a narrow band around the equilibrium's amplitudes, and it widens along
+    # the family.
+    width = fam.envelope_max_ue[:, 0] - fam.envelope_min_ue[:, 0]
+    assert fam.envelope_min_ue[0, 0] < hopf.amplitudes_ue[0] < fam.envelope_max_ue[0, 0]
+    assert width[0] < 2.0 and width[-1] > width[0]
+
+
+def test_every_orbit_closes_under_direct_integration_of_the_modulation_equations(family):
+    # Independent of the shooting's RK4: DOP853 from a point of each orbit returns to it after one period, and the
+    # envelope over a later period is the one reported.
+    theory, _, fam = family
+    for k in range(len(fam.parameter)):
+        system = theory.system.at("frequency_hz", float(fam.parameter[k]))
+        T = float(fam.period_s[k])
+        sol = solve_ivp(lambda t, x: system.rhs(x), (0.0, 5 * T), fam.x0[k], method="DOP853", rtol=1e-11,
+                        atol=1e-11, dense_output=True)
+        scale = np.abs(fam.x0[k]).max()
+        assert np.abs(sol.sol(T) - fam.x0[k]).max() < 1e-5 * scale
+        amps = system.amplitudes(sol.sol(np.linspace(4 * T, 5 * T, 600)))
+        np.testing.assert_allclose(amps.max(axis=1), fam.envelope_max_ue[k], rtol=2e-3, atol=1e-3)
+        np.testing.assert_allclose(amps.min(axis=1), fam.envelope_min_ue[k], rtol=2e-3, atol=1e-3)
