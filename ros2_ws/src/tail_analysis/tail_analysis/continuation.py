@@ -204,8 +204,11 @@ class Diagram:
 
 
 def _stability_eigenvalues(system, x: np.ndarray) -> np.ndarray:
-    """Eigenvalues whose real parts decide stability: of f_x for modulation equations, the Floquet exponents
-    for a system that provides ``stability_eigenvalues`` (harmonic balance of the full ODE)."""
+    """Eigenvalues whose real parts decide stability.
+
+    Those of f_x for modulation equations, the Floquet exponents for a system that provides
+    ``stability_eigenvalues`` (harmonic balance of the full ODE).
+    """
     own = getattr(system, "stability_eigenvalues", None)
     if own is not None:
         return own(x)
@@ -214,8 +217,10 @@ def _stability_eigenvalues(system, x: np.ndarray) -> np.ndarray:
 
 
 def _images(system, x: np.ndarray) -> list:
-    """Images of x under the system's symmetries: ``symmetric_images`` if it has one (several symmetries),
-    else its one ``symmetric_image`` (or none)."""
+    """Images of x under the system's symmetries.
+
+    ``symmetric_images`` if the system has one (several symmetries), else its one ``symmetric_image`` (or none).
+    """
     many = getattr(system, "symmetric_images", None)
     if many is not None:
         return many(x)
@@ -224,8 +229,11 @@ def _images(system, x: np.ndarray) -> list:
 
 
 def _crossings(branch: Branch, value: float) -> list:
-    """States of ``branch`` at parameter ``value``: interpolated between bracketing points, or a point within
-    rounding of it (a branch that ends on the range's boundary ends there to the last few bits)."""
+    """States of ``branch`` at parameter ``value``.
+
+    Interpolated between bracketing points, or a point within rounding of it (a branch that ends on the
+    range's boundary ends there to the last few bits).
+    """
     lam = branch.parameter
     tol = 1e-10 * max(1.0, abs(value))
     out = []
@@ -367,8 +375,11 @@ class Continuation:
         return _Point(y, t, _stability_eigenvalues(self.system_at(lam), x), det)
 
     def excursions(self, x: np.ndarray) -> np.ndarray:
-        """Each oscillator's largest excursion (ue), against the model's validity: the system's ``peak_ue`` if
-        it has one (harmonic balance: the peak of the whole series), else the amplitudes (first order)."""
+        """Each oscillator's largest excursion (ue), against the model's validity.
+
+        The system's ``peak_ue`` if it has one (harmonic balance: the peak of the whole series), else the
+        amplitudes (first order).
+        """
         return getattr(self.base, "peak_ue", self.base.amplitudes)(x)
 
     def _trivial_branch_points(self) -> list | None:
@@ -545,7 +556,7 @@ class Continuation:
         return _Point(best_k, (b.y - a.y) / np.linalg.norm(b.y - a.y), p.eig, p.det)
 
     def _into_image(self, before: _Point, bp: _Point, after: _Point) -> bool:
-        """Does the curve continue past branch point ``bp`` into the symmetric image of the part just traced?
+        """Tell whether the curve continues past branch point ``bp`` into the symmetric image of the part traced.
 
         At a pitchfork whose emanating branch is being followed, the two halves meet at the branch point and
         are images of each other under a symmetry that fixes it: the rest is the image (the branch ends there).
@@ -760,8 +771,10 @@ class _Builder:
         return branch
 
     def _branch_direction(self, bp: _Point, neighbour: _Point) -> np.ndarray:
-        """Unit direction of a branch through branch point ``bp``: ``neighbour``'s tangent projected on the
-        two-dimensional null space of f_y there."""
+        """Unit direction of a branch through branch point ``bp``.
+
+        ``neighbour``'s tangent projected on the two-dimensional null space of f_y there.
+        """
         t = neighbour.t
         null = self.c.null_directions(bp.y)
         v = null.T @ (null @ t)

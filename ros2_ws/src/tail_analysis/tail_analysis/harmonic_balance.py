@@ -61,7 +61,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-from typing import Any
 
 import numpy as np
 
@@ -201,7 +200,7 @@ class HarmonicBalanceSystem:
     # -- the operating point ---------------------------------------------------------------------
     def _set_operating_point(self) -> None:
         case = self.case
-        m, n_t = self.n_oscillators, len(self.tails)
+        n_t = len(self.tails)
         self.excitation_rad_s = big = 2.0 * math.pi * case.frequency_hz
         self.omega = om = big / self.rho
         self.period_s = 2.0 * math.pi / om
@@ -375,7 +374,10 @@ class HarmonicBalanceSystem:
         return (dr @ self._project.T).ravel() * self._norm
 
     def quadratic_part(self, x: np.ndarray) -> np.ndarray:
-        """R of the quadratic-damping terms alone, mq u'|u'|: positively homogeneous of degree 2 (pitchfork criticality)."""
+        """R of the quadratic-damping terms alone, mq u'|u'|.
+
+        Positively homogeneous of degree 2 (it sets the pitchforks' criticality).
+        """
         c = self._coefficients(x)
         _, ut = self._fields(c, self._aft)
         r = (self._mq * self.omega ** 2)[:, None] * ut * np.abs(ut)
@@ -430,8 +432,11 @@ class HarmonicBalanceSystem:
 
     # -- outputs -----------------------------------------------------------------------------------
     def amplitudes(self, x: np.ndarray) -> np.ndarray:
-        """Oscillation amplitude of each oscillator, sqrt(sum_k>=1 a_k^2 + b_k^2) (sqrt 2 x the rms of its
-        oscillating part): the first-order theory's a, whatever harmonic the response is at. Shape (m,) or (m, batch)."""
+        """Oscillation amplitude of each oscillator, sqrt(sum_k>=1 a_k^2 + b_k^2).
+
+        sqrt 2 x the rms of its oscillating part: the first-order theory's a, whatever harmonic the response
+        is at. Shape (m,) or (m, batch).
+        """
         c = self._coefficients(x)
         return np.sqrt((c[:, 1:] ** 2).sum(axis=1))
 
@@ -518,9 +523,11 @@ class HarmonicBalanceSystem:
         return u, self.omega * ut
 
     def ode_state(self, x: np.ndarray, t_s: float = 0.0) -> np.ndarray:
-        """Full-ODE state at ``t_s`` on the periodic solution, in the layout of
-        :func:`~tail_analysis.closed_loop.state_from_modulation`:
-        (u1, v1, u2, v2, u_f right, u_f left, u_f' right, u_f' left)."""
+        """Full-ODE state at ``t_s`` on the periodic solution.
+
+        In the layout of :func:`~tail_analysis.closed_loop.state_from_modulation`:
+        (u1, v1, u2, v2, u_f right, u_f left, u_f' right, u_f' left).
+        """
         u, v = self.time_series(x, np.array([t_s]))
         out = np.zeros(8)
         n_t = len(self.tails)

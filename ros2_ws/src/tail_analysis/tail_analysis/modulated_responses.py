@@ -10,9 +10,9 @@ parameter by shooting:
 * unknowns (x0, T, lambda): a point of the orbit, its period (s), the parameter; equations
   phi_T(x0; lambda) - x0 = 0 (the flow over one period, classic RK4 with ``steps`` steps in the
   normalised time s = t / T, with the variational equations for M = d phi / d x0; the parameter
-  sensitivity by a difference of two flows), chord Newton iterations, a phase condition f(x0_prev) . (x0 - x0_prev) = 0 and
-  the pseudo-arclength condition, in variables scaled as for the equilibria (x / 100 ue,
-  T / T_Hopf, lambda / the range);
+  sensitivity by a difference of two flows), chord Newton iterations, a phase condition
+  f(x0_prev) . (x0 - x0_prev) = 0 and the pseudo-arclength condition, in variables scaled as for the
+  equilibria (x / 100 ue, T / T_Hopf, lambda / the range);
 * the first orbit: x0 = x_H + eps Re(v), T = 2 pi / beta, lambda = lambda_H (v the critical
   eigenvector, eps = ``start_amplitude_ue``), corrected on the hyperplane (x0 - x_H) . Re(v) = eps
   -- the tangent of the family at the Hopf point;
@@ -132,7 +132,8 @@ class _Shooting:
     def evaluate(self, y, derivatives: bool = True):
         """(residual (n,), Jacobian (n, n + 2) or None, trajectory) of phi_T(x0) - x0 in scaled units.
 
-        The parameter column by a forward difference of the whole flow (1e-6 of the range)."""
+        The parameter column by a forward difference of the whole flow (1e-6 of the range).
+        """
         x0, T, lam = self.unpack(y)
         if not T > 0.0:
             raise ConvergenceError("the shooting corrector went to a non-positive period")

@@ -483,9 +483,12 @@ class ModulationSystem:
         return None
 
     def symmetric_images(self, x: np.ndarray) -> list:
-        """Images under every symmetry: :meth:`symmetric_image`, and for the saturation absorbers with two free
-        tails each filter flipped alone (u_f1 -> -u_f1 leaves the equations unchanged: the tail force is
-        quadratic in u_f, the filter's input linear in it)."""
+        """Images under every symmetry.
+
+        :meth:`symmetric_image`, and for the saturation absorbers with two free tails each filter flipped
+        alone (u_f1 -> -u_f1 leaves the equations unchanged: the tail force is quadratic in u_f, the filter's
+        input linear in it).
+        """
         img = self.symmetric_image(x)
         if img is None:
             return []

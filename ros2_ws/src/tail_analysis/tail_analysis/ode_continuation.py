@@ -59,7 +59,7 @@ class OdeSettings:
     escape_factor: float = param(1.0, description="a branch ends where a tail's peak passes this multiple of its "
                                                   "well edge", ge=1.0)
     scan_step_hz: float = param(0.005, description="grid of the trivial solution's Floquet scan (complex-pair "
-                                                    "instability intervals narrower than this can be missed)",
+                                                   "instability intervals narrower than this can be missed)",
                                 unit="Hz", gt=0.0)
     seeds_per_branch: int = param(3, description="first-order states per theory branch used as Newton starts",
                                   ge=0)
@@ -120,7 +120,8 @@ def _theory_seeds(system: HarmonicBalanceSystem, theory: Diagram, count: int) ->
             continue
         # Stable points first (the ones a simulation sees), then spread along the branch.
         stable = rows[b.stable[rows]]
-        picks = list(stable[np.linspace(0, stable.size - 1, min(count, stable.size)).astype(int)]) if stable.size else []
+        picks = (list(stable[np.linspace(0, stable.size - 1, min(count, stable.size)).astype(int)])
+                 if stable.size else [])
         picks += list(rows[np.linspace(0, rows.size - 1, count).astype(int)])
         for k in dict.fromkeys(int(v) for v in picks):
             seeds.append((float(b.parameter[k]), system.from_modulation(b.x[k])))
@@ -162,8 +163,8 @@ def trace_ode_diagram(plant: PlantParameters, case: CaseConfig, parameter: str, 
         located = [sp.parameter for sp in trivial.special if sp.kind in ("branch_point", "hopf")]
         for tb in diagram.trivial_boundaries:
             if tb.kind != "branch_point" and not any(abs(tb.parameter - v) < 1e-6 for v in located):
-                k = int(np.searchsorted(trivial.parameter, tb.parameter)) if trivial.parameter[-1] > trivial.parameter[0] \
-                    else 0
+                increasing = trivial.parameter[-1] > trivial.parameter[0]
+                k = int(np.searchsorted(trivial.parameter, tb.parameter)) if increasing else 0
                 trivial.special.append(SpecialPoint("hopf", tb.parameter, zero.copy(), np.zeros(system.n_oscillators),
                                                     trivial.id, k))
         trivial.special.sort(key=lambda sp: sp.index)

@@ -12,9 +12,9 @@ oscillation amplitude (sqrt 2 x rms over the last whole periods) with the harmon
 measures the perturbation at the end: against an unperturbed run from the same solution (stable points:
 free of the truncation and phase errors) or against the periodic solution at the final instant (unstable
 points; the forced response has a fixed phase). A stable point must be within ``tolerance`` in amplitude
-with its perturbation decayed tenfold, an unstable one must have grown it (or escaped). The perturbation is small (0.2 %) because the stable responses near
-the well edge have thin basins: 1 % sends some of them out of the well. The integration is the batch
-RK4 of the same ODE with the same continuous-time laws (``closed_loop.CaseBatch``), independent of the
+with its perturbation decayed tenfold, an unstable one must have grown it (or escaped). The perturbation is
+small (0.2 %) because the stable responses near the well edge have thin basins: 1 % sends some of them out
+of the well. The integration is the batch RK4 of the same ODE with the same continuous-time laws (``closed_loop.CaseBatch``), independent of the
 harmonic balance.
 """
 
@@ -77,7 +77,8 @@ class CheckPoint:
     distance_to_bifurcation: float    # parameter distance to the nearest bifurcation of the diagram
     duration_s: float = 0.0
     simulated_ue: np.ndarray | None = None
-    relative_difference: float = math.nan   # largest over the tails of |a_sim - a_hb| / a_hb (tails >= 5 % of the larger)
+    relative_difference: float = math.nan   # largest over the tails of |a_sim - a_hb| / a_hb (tails >= 5 % of
+    #                                         the larger)
     escaped: bool = False
     decay_ratio: float = math.nan           # final perturbation / initial (scaled state)
     agrees: bool | None = None              # stable: amplitude within tolerance and decay_ratio < 0.1;
@@ -130,8 +131,11 @@ def check_points(diagram: Diagram, settings: ValidationSettings = ValidationSett
 
 def _simulate(plant, cases: list, states: np.ndarray, duration_s: float, window_s: float, step_s: float,
               periods_s: np.ndarray):
-    """Batch RK4 of the full ODE with the continuous-time laws; per trajectory the oscillation amplitude
-    sqrt(2) x rms(u - mean) over the last whole number of base periods within ``window_s``, and escapes."""
+    """Batch RK4 of the full ODE with the continuous-time laws.
+
+    Per trajectory the oscillation amplitude sqrt(2) x rms(u - mean) over the last whole number of base
+    periods within ``window_s``, and escapes.
+    """
     batch = CaseBatch(plant, cases)
     rows = 8 if batch.has_absorbers else 4
     coefficients = ModelCoefficients.from_parameters(plant)

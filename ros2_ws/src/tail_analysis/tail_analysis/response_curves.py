@@ -261,8 +261,10 @@ def window_summary(diagrams: Sequence[Diagram]) -> str:
 
 
 def run_modulated(diagrams: Sequence[Diagram], settings: ModulatedSettings = ModulatedSettings(max_points=20)):
-    """Per diagram, the families of modulated responses from its distinct Hopf points (symmetric images once),
-    and the lines reporting the ones that could not be started."""
+    """Per diagram, the families of modulated responses from its distinct Hopf points.
+
+    Symmetric images once; also the lines reporting the ones that could not be started.
+    """
     families, notes = [], []
     for d in diagrams:
         seen, mine = [], []
@@ -282,9 +284,11 @@ def run_modulated(diagrams: Sequence[Diagram], settings: ModulatedSettings = Mod
 def write_diagrams(diagrams: Sequence[Diagram], labels: Sequence[str], out: pathlib.Path, name: str,
                    title: str = "", ode: Sequence[Diagram] | None = None, sweeps=None,
                    modulated: Sequence | None = None) -> list[pathlib.Path]:
-    """CSV, bifurcation CSV, NPZ and PNG of the (first-order) diagrams; the plot also draws the full ODE's
-    diagrams ``ode``, simulated ``sweeps`` and the modulated responses' envelopes ``modulated`` when given
-    (these last also in ``NAME_modulated.csv``)."""
+    """CSV, bifurcation CSV, NPZ and PNG of the (first-order) diagrams.
+
+    The plot also draws the full ODE's diagrams ``ode``, simulated ``sweeps`` and the modulated responses'
+    envelopes ``modulated`` when given (these last also in ``NAME_modulated.csv``).
+    """
     from .plots import plot_diagrams
 
     out.mkdir(parents=True, exist_ok=True)
@@ -338,9 +342,11 @@ def write_diagrams(diagrams: Sequence[Diagram], labels: Sequence[str], out: path
 
 def write_ode_outputs(theory: Sequence[Diagram], ode: Sequence[Diagram], labels: Sequence[str], out: pathlib.Path,
                       name: str) -> tuple[list[pathlib.Path], dict]:
-    """The full ODE's curves (``NAME_ode.csv``), bifurcations and trivial-solution boundaries
-    (``NAME_ode_bifurcations.csv``) and the theory-against-ODE table per first-order branch
-    (``NAME_discrepancy.csv``). Returns (paths, {label: [BranchDiscrepancy, ...]})."""
+    """Write the full ODE's curves, bifurcations and the theory-against-ODE table.
+
+    ``NAME_ode.csv`` (curves), ``NAME_ode_bifurcations.csv`` (bifurcations and trivial-solution boundaries)
+    and ``NAME_discrepancy.csv`` (per first-order branch). Returns (paths, {label: [BranchDiscrepancy, ...]}).
+    """
     out.mkdir(parents=True, exist_ok=True)
     names = ode[0].labels
     par = ode[0].parameter_name

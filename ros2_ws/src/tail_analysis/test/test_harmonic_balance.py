@@ -1,4 +1,7 @@
-"""Harmonic balance of the full ODE: exact Jacobians, exact linear responses, closure under DOP853, Floquet multipliers."""
+"""Harmonic balance of the full ODE.
+
+Exact Jacobians, exact linear responses, closure under DOP853, Floquet multipliers.
+"""
 
 import math
 
@@ -41,7 +44,8 @@ def test_analytic_jacobian_and_parameter_derivatives_match_central_differences(n
         dv = 1e-5 * max(abs(value), 1.0)
         numeric = (system.at(par, value + dv, checked=False).rhs(x)
                    - system.at(par, value - dv, checked=False).rhs(x)) / (2 * dv)
-        assert np.abs(system.parameter_derivative(x, par) - numeric).max() <= 1e-6 * max(np.abs(numeric).max(), 1e-9), par
+        scale = max(np.abs(numeric).max(), 1e-9)
+        assert np.abs(system.parameter_derivative(x, par) - numeric).max() <= 1e-6 * scale, par
 
 
 def test_linear_primary_response_is_the_exact_frequency_response_of_the_two_tail_system():

@@ -1,4 +1,7 @@
-"""Modulated responses: periodic orbits of the modulation equations born at a Hopf point, checked by direct integration."""
+"""Modulated responses: periodic orbits of the modulation equations born at a Hopf point.
+
+Checked by direct integration.
+"""
 
 import math
 

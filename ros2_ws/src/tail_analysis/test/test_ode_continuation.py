@@ -1,5 +1,8 @@
-"""Full-ODE continuation: trivial-solution boundaries against DOP853 Floquet, stable points against long integration,
-the theory discrepancy against an exact linear case."""
+"""Full-ODE continuation against independent methods.
+
+Trivial-solution boundaries against DOP853 Floquet, stable points against long integration, the theory
+discrepancy against an exact linear case.
+"""
 
 import math
 
@@ -22,8 +25,11 @@ PARAMETRIC = CaseConfig(case="parametric", amplitude_g=3.2, frequency_hz=18.0)
 
 
 def _excitation_monodromy(frequency_hz):
-    """Monodromy of the ODE linearised at u = 0 over one excitation period, by DOP853 (independent of the
-    harmonic balance: the linear part of tail_model's model, the quadratic damping having no linear part)."""
+    """Monodromy of the ODE linearised at u = 0 over one excitation period, by DOP853.
+
+    Independent of the harmonic balance: the linear part of tail_model's model, the quadratic damping having
+    no linear part.
+    """
     c = ModelCoefficients.from_parameters(PLANT)
     w = 2 * math.pi * frequency_hz
     k = np.array([[c.stiffness_1, -c.coupling], [-c.coupling, c.stiffness_2]])
@@ -40,6 +46,21 @@ def _excitation_monodromy(frequency_hz):
     return sol.y[:, -1].reshape(4, 4)
 
 
+def _multiplier_at_minus_one(frequency_hz):
+    """det(M + I): zero where a Floquet multiplier of the trivial solution is -1."""
+    return float(np.real(np.linalg.det(_excitation_monodromy(frequency_hz) + np.eye(4))))
+
+
+def _multiplier_at_plus_one(frequency_hz):
+    """det(M - I): zero where a Floquet multiplier of the trivial solution is +1."""
+    return float(np.real(np.linalg.det(_excitation_monodromy(frequency_hz) - np.eye(4))))
+
+
+def _largest_multiplier_off_unit_circle(frequency_hz):
+    """max |mu| - 1 of the trivial solution's Floquet multipliers."""
+    return float(np.abs(np.linalg.eigvals(_excitation_monodromy(frequency_hz))).max() - 1.0)
+
+
 @pytest.fixture(scope="module")
 def trivial_branch():
     """The ODE's trivial branch over the principal tongues (only the trivial branch: max_branches = 1)."""
@@ -52,8 +73,7 @@ def test_the_trivial_solutions_branch_points_are_where_a_multiplier_passes_minus
     located = [sp.parameter for sp in trivial_branch.special if sp.kind == "branch_point"]
     assert len(located) == 4
     for f in located:
-        g = lambda v: float(np.real(np.linalg.det(_excitation_monodromy(v) + np.eye(4))))
-        reference = brentq(g, f - 2e-3, f + 2e-3, xtol=1e-7)
+        reference = brentq(_multiplier_at_minus_one, f - 2e-3, f + 2e-3, xtol=1e-7)
         assert abs(f - reference) < 1e-4, (f, reference)
     # Between the outer edges the trivial solution is unstable, outside stable (Floquet along the branch).
     lam = trivial_branch.parameter
@@ -70,10 +90,7 @@ def test_complex_pair_and_harmonic_tongues_of_the_trivial_solution_agree_with_do
     kinds = [b.kind for b in boundaries]
     assert kinds.count("neimark_sacker") == 2 and kinds.count("branch_point") >= 2
     for b in boundaries:
-        if b.kind == "neimark_sacker":
-            g = lambda v: float(np.abs(np.linalg.eigvals(_excitation_monodromy(v))).max() - 1.0)
-        else:
-            g = lambda v: float(np.real(np.linalg.det(_excitation_monodromy(v) - np.eye(4))))
+        g = _largest_multiplier_off_unit_circle if b.kind == "neimark_sacker" else _multiplier_at_plus_one
         reference = brentq(g, b.parameter - 2e-3, b.parameter + 2e-3, xtol=1e-7)
         assert abs(b.parameter - reference) < 1e-4, (b, reference)
         mu = np.linalg.eigvals(_excitation_monodromy(b.parameter))
