@@ -14,8 +14,8 @@ free of the truncation and phase errors) or against the periodic solution at the
 points; the forced response has a fixed phase). A stable point must be within ``tolerance`` in amplitude
 with its perturbation decayed tenfold, an unstable one must have grown it (or escaped). The perturbation is
 small (0.2 %) because the stable responses near the well edge have thin basins: 1 % sends some of them out
-of the well. The integration is the batch RK4 of the same ODE with the same continuous-time laws (``closed_loop.CaseBatch``), independent of the
-harmonic balance.
+of the well. The integration is the batch RK4 of the same ODE with the same continuous-time laws
+(``closed_loop.CaseBatch``), independent of the harmonic balance.
 """
 
 from __future__ import annotations
