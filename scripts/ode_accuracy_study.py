@@ -4,7 +4,7 @@ For each case below, the full ODE's diagram (harmonic balance + Floquet, seeded 
 is traced, and on every stable run of every branch ``per_stable_run`` points are integrated (both ends of
 the run -- the stable points nearest the bifurcations at which the perturbation still decays within the
 integration time -- and evenly spaced ones between), plus the most unstable point of every unstable run
-(:mod:`tail_analysis.ode_validation`). Each starts on the periodic solution with a 1 % seeded
+(:mod:`tail_analysis.ode_validation`). Each starts on the periodic solution with a 0.2 % seeded
 perturbation; a stable point must come back within 0.5 % in amplitude, an unstable one must leave.
 
 Usage: ``source scripts/env.sh && python scripts/ode_accuracy_study.py [--csv out/ode_accuracy.csv]`` (about
