@@ -27,6 +27,7 @@ setup(
     entry_points={
         "console_scripts": [
             "tail_controller = tail_controllers.controller_node:main",
+            "cbc_driver = tail_controllers.cbc_driver_node:main",
         ],
     },
 )

@@ -46,6 +46,7 @@ import yaml
 from rosbags.rosbag2 import Reader, ReaderError
 
 from tail_common.errors import BagError, ConfigError
+from tail_common.json_documents import decode_document
 from tail_common.parameters import TAILS
 from tail_common.run_record import RunRecord
 from tail_common.segments import decode
@@ -80,7 +81,7 @@ def _memoize_mcap_qos() -> None:
 _memoize_mcap_qos()
 
 __all__ = ["TopicInfo", "BagInfo", "BagData", "ParameterChange", "bag_info", "iter_messages", "read_bag",
-           "parameter_changes", "decode_joint_states", "decode_accel_z", "describe"]
+           "json_documents", "parameter_changes", "decode_joint_states", "decode_accel_z", "describe"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -358,6 +359,22 @@ def read_bag(path: str | pathlib.Path) -> BagData:
     return BagData(t_ns=t_ns, strain_ue=strain_ue, excitation_force_ue_per_s2=force,
                    base_accel_m_s2=at(accel_unique, accel_first, accel), voltage_v=voltage, info=info,
                    segments=tuple(segments[i] for i in sorted(segments)))
+
+
+def json_documents(path: str | pathlib.Path, topic: str, schema: str) -> list[dict]:
+    """The JSON documents of schema ``schema`` recorded on the ``std_msgs/String`` topic ``topic``, in bag order.
+
+    :class:`BagError` if one is not such a document (one line naming it).
+    """
+    store = typestore()
+    out = []
+    for _, t_ns, data in iter_messages(path, [topic]):
+        try:
+            out.append(decode_document(store.deserialize_cdr(data, "std_msgs/msg/String").data, schema,
+                                       f"{topic} message"))
+        except ConfigError as err:
+            raise BagError(f"bag {path}: {err}") from None
+    return out
 
 
 @dataclasses.dataclass(frozen=True)

@@ -72,6 +72,7 @@ from tail_common.ros.parameters import config_from_node, declare_config
 from tail_common.ros.qos import LATCHED_QOS, LOCKSTEP_QOS
 from tail_common.topics import (
     BASE_ACCEL_TOPIC,
+    CBC_POINTS_TOPIC,
     CLOCK_TOPIC,
     DIAGNOSTICS_TOPIC,
     PROGRAM_SCHEMA,
@@ -107,6 +108,7 @@ def rig_topics() -> dict[str, tuple[str, QoSProfile]]:
     topics[PROGRAM_TOPIC] = ("std_msgs/msg/String", LATCHED_QOS)
     topics[PROGRESS_TOPIC] = ("std_msgs/msg/String", LATCHED_QOS)
     topics[DIAGNOSTICS_TOPIC] = ("diagnostic_msgs/msg/DiagnosticArray", QoSProfile(depth=10))
+    topics[CBC_POINTS_TOPIC] = ("std_msgs/msg/String", LATCHED_QOS)
     topics["/parameter_events"] = ("rcl_interfaces/msg/ParameterEvent", qos_profile_parameter_events)
     return topics
 

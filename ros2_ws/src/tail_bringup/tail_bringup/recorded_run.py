@@ -132,7 +132,8 @@ def _subscribers_per_strain_topic(spec: GraphSpec, collect: bool) -> int:
 
 def record_run(graph: GraphSpec, recording: Recording, *, domain_id: int | None = None,
                stop: Callable[[SampleCollector | None], bool] | None = None,
-               progress: Callable[[float], None] | None = None, progress_period_s: float = 0.5) -> RecordedRun:
+               progress: Callable[[float], None] | None = None, progress_period_s: float = 0.5,
+               extra_nodes: tuple = ()) -> RecordedRun:
     """Run ``graph`` for ``recording.duration_s`` of rig time, recording it into its bag (module docstring).
 
     Parameters
@@ -142,13 +143,20 @@ def record_run(graph: GraphSpec, recording: Recording, *, domain_id: int | None 
     domain_id : DDS domain (None = the environment's ROS_DOMAIN_ID)
     stop : ``stop(collector)`` -> True ends the run early (checked while spinning)
     progress : called with the rig time (s) every ``progress_period_s`` of wall time
+    extra_nodes : factories ``f(context) -> Node`` of more nodes in the graph's executor (in-process only),
+        e.g. a continuation driver in place of the generator
     """
     if recording.bag_path.exists():
         raise BagError(f"bag {recording.bag_path} exists already; choose a new path (nothing was overwritten)")
     graph = graph.with_plant(duration_s=float(recording.duration_s),
                              min_strain_subscribers=_subscribers_per_strain_topic(graph, recording.collect))
-    runner = _run_processes if recording.processes else _run_in_process
-    return runner(graph, recording, domain_id=domain_id, stop=stop, tick=_Ticker(progress, progress_period_s))
+    if recording.processes:
+        if extra_nodes:
+            raise BagError("extra nodes run in the graph's executor: record this run in-process (processes=False)")
+        return _run_processes(graph, recording, domain_id=domain_id, stop=stop,
+                              tick=_Ticker(progress, progress_period_s))
+    return _run_in_process(graph, recording, domain_id=domain_id, stop=stop, tick=_Ticker(progress, progress_period_s),
+                           extra_nodes=extra_nodes)
 
 
 class _Ticker:
@@ -166,7 +174,7 @@ class _Ticker:
             self.progress(rig_time_s)
 
 
-def _run_in_process(graph: GraphSpec, recording: Recording, *, domain_id, stop, tick) -> RecordedRun:
+def _run_in_process(graph: GraphSpec, recording: Recording, *, domain_id, stop, tick, extra_nodes=()) -> RecordedRun:
     from rclpy.parameter import Parameter
 
     collect, timeout_s = recording.collect, recording.timeout_s
@@ -174,6 +182,7 @@ def _run_in_process(graph: GraphSpec, recording: Recording, *, domain_id, stop, 
     extra = [lambda c: BagRecorderNode(context=c, parameter_overrides=overrides)]
     if collect:
         extra.append(lambda c: SampleCollector(context=c))
+    extra.extend(extra_nodes)
     wall0 = time.monotonic()
     deadline = None if timeout_s is None else wall0 + timeout_s
     with InProcessGraph(graph, extra=tuple(extra), domain_id=domain_id) as graph:

@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 
-__all__ = ["HarmonicFit", "harmonic_fit", "dominant_frequency_hz", "phase_difference_rad", "phase_relation",
-           "SteadyState", "steady_state"]
+__all__ = ["HarmonicFit", "harmonic_fit", "FourierFit", "fourier_fit", "dominant_frequency_hz",
+           "phase_difference_rad", "phase_relation", "SteadyState", "steady_state"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,6 +42,72 @@ def harmonic_fit(t_s: np.ndarray, signal: np.ndarray, frequency_hz: float) -> Ha
     # c cos + s sin = A cos(wt + phi) with A cos(phi) = c, -A sin(phi) = s.
     return HarmonicFit(frequency_hz, float(math.hypot(c, s)), float(math.atan2(-s, c)), float(offset),
                        float(np.sqrt(np.mean(residual**2))))
+
+
+@dataclasses.dataclass(frozen=True)
+class FourierFit:
+    """``signal ~ offset + Re(sum_k coefficients[k-1] exp(i k 2 pi frequency_hz t))`` over the fitted window.
+
+    ``coefficients`` are complex (one per harmonic k = 1 .. n; ``|c_k|`` the amplitude,
+    ``arg c_k`` the phase at t = 0 of the time axis given). ``standard_errors[k-1]`` is the
+    standard error of harmonic k's real and imaginary parts, estimated from the residual
+    near that frequency (coloured noise -- a velocity observer's, a closed loop's -- is not
+    white, and a single residual variance would misstate it at some harmonics).
+    """
+
+    frequency_hz: float
+    coefficients: np.ndarray
+    offset: float
+    residual_rms: float
+    standard_errors: np.ndarray
+
+    def amplitude(self, k: int = 1) -> float:
+        """Amplitude of harmonic ``k``."""
+        return float(abs(self.coefficients[k - 1]))
+
+    @property
+    def standard_error(self) -> float:
+        """The largest of :attr:`standard_errors`."""
+        return float(np.max(self.standard_errors))
+
+
+#: Neighbouring frequencies (in units of 1 / window length, both sides) whose residual spectrum gives a harmonic's
+#: noise; the nearest one is left out (the fit's own leakage is largest there).
+_NOISE_BINS = (2, 3, 4, 5, 6)
+
+
+def fourier_fit(t_s: np.ndarray, signal: np.ndarray, frequency_hz: float, harmonics: int = 1) -> FourierFit:
+    """Least-squares Fourier coefficients of ``signal`` at ``frequency_hz`` and its harmonics 2 .. ``harmonics``.
+
+    The multi-harmonic form of :func:`harmonic_fit` (which it equals for ``harmonics = 1``:
+    ``coefficients[0] = amplitude exp(i phase_rad)``): a periodic response's Fourier series,
+    estimated from a window that need not hold whole periods. The standard error of
+    harmonic k is the rms of the residual's coefficient ``(2/N) sum r exp(-i 2 pi f t)`` at
+    the frequencies ``k f +- j / T`` (j = 2 .. 6, T the window): what the same estimator
+    returns on the noise alone next to that harmonic.
+    """
+    t_s = np.asarray(t_s, dtype=float)
+    signal = np.asarray(signal, dtype=float)
+    if harmonics < 1:
+        raise ValueError("fourier_fit needs harmonics >= 1")
+    if t_s.shape != signal.shape or t_s.ndim != 1 or len(t_s) < 2 * harmonics + 2:
+        raise ValueError(f"fourier_fit needs matching 1-D t_s and signal with at least {2 * harmonics + 2} samples")
+    phase = 2.0 * math.pi * frequency_hz * t_s
+    columns = []
+    for k in range(1, harmonics + 1):
+        columns += [np.cos(k * phase), np.sin(k * phase)]
+    basis = np.column_stack(columns + [np.ones_like(t_s)])
+    solution, *_ = np.linalg.lstsq(basis, signal, rcond=None)
+    residual = signal - basis @ solution
+    # a cos + b sin = Re((a - i b) exp(i w t))
+    coefficients = solution[0:-1:2] - 1j * solution[1:-1:2]
+    span = float(t_s[-1] - t_s[0]) * len(t_s) / max(len(t_s) - 1, 1)
+    offsets = np.array([j / span for j in _NOISE_BINS] + [-j / span for j in _NOISE_BINS])
+    probes = (np.arange(1, harmonics + 1)[:, None] * frequency_hz + offsets[None, :])
+    noise = np.exp(-2j * math.pi * probes[:, :, None] * t_s[None, None, :]) @ residual * (2.0 / len(t_s))
+    standard_errors = np.sqrt(np.mean(np.abs(noise) ** 2, axis=1) / 2.0)
+    return FourierFit(frequency_hz, coefficients, float(solution[-1]), float(np.sqrt(np.mean(residual ** 2))),
+                      standard_errors)
 
 
 def dominant_frequency_hz(t_s: np.ndarray, signal: np.ndarray) -> float:

@@ -22,6 +22,8 @@ topic                      type                            content
 ``/diagnostics``           ``diagnostic_msgs/DiagnosticArray``  rates, timeouts, faults
 ``/identification/result`` ``std_msgs/String``             JSON identified parameters (latched)
 ``/identification/identify`` ``std_srvs/Trigger`` (service) run the identification now
+``/cbc/points``            ``std_msgs/String``             JSON points of a control-based continuation
+                                                           (one per point, with its iterations)
 =========================  ==============================  =========================================
 
 ``JointState`` is used as "a stamped, named, generalized coordinate": each
@@ -53,6 +55,8 @@ __all__ = [
     "RIG_DESCRIPTION_TOPIC",
     "IDENTIFICATION_RESULT_TOPIC",
     "IDENTIFY_SERVICE",
+    "CBC_POINTS_TOPIC",
+    "CBC_POINT_SCHEMA",
 ]
 
 BASE_ACCEL_TOPIC = "/base/accel"
@@ -71,6 +75,10 @@ PROGRAM_SCHEMA = "tail_excitation_program/1"
 #: The identification node's results (JSON in std_msgs/String, latched) and its service (std_srvs/Trigger).
 IDENTIFICATION_RESULT_TOPIC = "/identification/result"
 IDENTIFY_SERVICE = "/identification/identify"
+#: Points of a control-based continuation run (JSON in std_msgs/String, reliable, latched), one message per point.
+CBC_POINTS_TOPIC = "/cbc/points"
+#: Schema of a point document (tail_controllers.cbc_driver.CBCPoint.to_document).
+CBC_POINT_SCHEMA = "tail_cbc_point/1"
 
 
 def tail_namespace(tail: str) -> str:

@@ -56,6 +56,8 @@ __all__ = [
     "TrackerSettings",
     "NEURAL_REFERENCES",
     "NeuralSettings",
+    "CBC_HARMONICS",
+    "CBCSettings",
     "ControllerSettings",
     "default_setup",
     "default_settings",
@@ -65,7 +67,7 @@ __all__ = [
 ]
 
 #: Laws by the name the ``law`` parameter takes (implemented in :mod:`tail_controllers.laws`).
-LAW_NAMES = ("zero", "linear_velocity", "cubic_velocity", "ppf", "saturation", "neural")
+LAW_NAMES = ("zero", "linear_velocity", "cubic_velocity", "ppf", "saturation", "neural", "cbc")
 #: Where an absorber's frequency comes from (see :mod:`tail_controllers.frequency_tracking`).
 TUNINGS = ("fixed", "excitation", "estimated")
 #: Velocity estimators (see :mod:`tail_controllers.velocity_estimation`).
@@ -242,6 +244,50 @@ class NeuralSettings:
         validate(self)
 
 
+#: Harmonics of the control-based-continuation reference (each a cos and a sin coefficient parameter).
+CBC_HARMONICS = 5
+
+
+def _reference_coefficient(kind: str, k: int):
+    return param(0.0, description=f"reference: coefficient of {kind}({k} w t), w = 2 pi frequency_hz, t rig time",
+                 unit="ue")
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class CBCSettings:
+    """Control-based continuation (tail_controllers.laws.cbc): PD feedback on the error to a Fourier reference.
+
+    The reference is ``r(t) = sum_k cos_k cos(k w t) + sin_k sin(k w t)`` in rig time
+    (so a program's sine ``cos(2 pi f t)`` and the reference are phase-locked without a
+    sync line); coefficients and gains are scalar parameters so that program
+    ``controller`` events can set them at exact rig times (the continuation driver does).
+    """
+
+    frequency_hz: float = param(description="fundamental frequency w / 2 pi of the reference", unit="Hz", gt=0.0)
+    proportional_gain_per_s2: float = param(
+        300.0, description="Kp in the force Kp (r - u) + Kd (r' - u')", unit="1/s^2", ge=0.0)
+    derivative_gain_per_s: float = param(
+        20.0, description="Kd in the force Kp (r - u) + Kd (r' - u'); u' from the velocity estimator", unit="1/s",
+        ge=0.0)
+    cos_1_ue: float = _reference_coefficient("cos", 1)
+    sin_1_ue: float = _reference_coefficient("sin", 1)
+    cos_2_ue: float = _reference_coefficient("cos", 2)
+    sin_2_ue: float = _reference_coefficient("sin", 2)
+    cos_3_ue: float = _reference_coefficient("cos", 3)
+    sin_3_ue: float = _reference_coefficient("sin", 3)
+    cos_4_ue: float = _reference_coefficient("cos", 4)
+    sin_4_ue: float = _reference_coefficient("sin", 4)
+    cos_5_ue: float = _reference_coefficient("cos", 5)
+    sin_5_ue: float = _reference_coefficient("sin", 5)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    def coefficients_ue(self) -> tuple[tuple[float, float], ...]:
+        """((cos_k, sin_k) for k = 1 .. CBC_HARMONICS)."""
+        return tuple((getattr(self, f"cos_{k}_ue"), getattr(self, f"sin_{k}_ue")) for k in range(1, CBC_HARMONICS + 1))
+
+
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class ControllerSettings:
     """Changeable while running (parameters, the enable service, program events)."""
@@ -259,6 +305,7 @@ class ControllerSettings:
     saturation: SaturationSettings = param(description="saturation (quadratic) absorber")
     tracker: TrackerSettings = param(default_factory=TrackerSettings, description="response-frequency tracker")
     neural: NeuralSettings = param(default_factory=NeuralSettings, description="neurocontroller")
+    cbc: CBCSettings = param(description="control-based continuation (PD tracking of a Fourier reference)")
 
     def __post_init__(self) -> None:
         validate(self)
@@ -289,6 +336,7 @@ def default_settings(tail: str, plant: PlantParameters) -> ControllerSettings:
         velocity=velocity,
         ppf=PPFSettings(gain=0.1, damping_ratio=0.1, frequency_hz=p.natural_frequency_hz),
         saturation=SaturationSettings(gain=0.1, damping_ratio=0.2, frequency_hz=0.5 * p.natural_frequency_hz),
+        cbc=CBCSettings(frequency_hz=p.natural_frequency_hz),
     )
 
 

@@ -16,6 +16,7 @@ law (``law`` parameter)   force on tail i             controller state
 ``ppf``                   G w_i^2 u_f                 u_f'' + 2 z w_f u_f' + w_f^2 u_f = w_f^2 u
 ``saturation``            4 G w_i u_f^2               u_f'' + 2 z w_f u_f' + w_f^2 u_f = 4 w_f u u_f
 ``neural``                K C(u_k, u_(k-1))           u_(k-1) (:mod:`tail_controllers.laws.neural`)
+``cbc``                   Kp (r - u) + Kd (r' - u')   - (r: Fourier reference, :mod:`tail_controllers.laws.cbc`)
 ========================  ==========================  ==========================================
 
 Reading of the dissertation (eqs 3.1, 5.1, 6.1-6.4, 7.1-7.4; the OCR is
@@ -59,6 +60,7 @@ from __future__ import annotations
 from ..settings import ControllerSettings
 from .absorbers import ANTI_WINDUP_VOLTAGE_FACTOR, SATURATION_SEED_UE, PositivePositionFeedback, SaturationAbsorber
 from .base import ControlLaw, ControlledTail, LawInput
+from .cbc import ControlBasedContinuationLaw
 from .neural import NeurocontrollerLaw
 from .velocity_feedback import CubicVelocityLaw, LinearVelocityLaw, ZeroLaw
 
@@ -72,6 +74,7 @@ __all__ = [
     "PositivePositionFeedback",
     "SaturationAbsorber",
     "NeurocontrollerLaw",
+    "ControlBasedContinuationLaw",
     "LAWS",
     "make_law",
     "SATURATION_SEED_UE",
@@ -80,7 +83,7 @@ __all__ = [
 
 #: Laws by the name the ``law`` parameter takes.
 LAWS = {law.name: law for law in (ZeroLaw, LinearVelocityLaw, CubicVelocityLaw, PositivePositionFeedback,
-                                  SaturationAbsorber, NeurocontrollerLaw)}
+                                  SaturationAbsorber, NeurocontrollerLaw, ControlBasedContinuationLaw)}
 
 
 def make_law(name: str, tail: ControlledTail, settings: ControllerSettings) -> ControlLaw:
