@@ -36,6 +36,7 @@ PACKAGES = {
     "tail_bags": ["bag_recorder", "bag_player", "bag_info"],
     "tail_identification": ["identify_parameters", "identification_node"],
     "tail_analysis": ["response_curves", "attractor_census", "response_overlay", "train_neurocontroller"],
+    "tail_studies": ["run_study"],
     "tail_bringup": ["main_job", "run_experiment"],
 }
 
