@@ -133,7 +133,7 @@ def _subscribers_per_strain_topic(spec: GraphSpec, collect: bool) -> int:
 def record_run(graph: GraphSpec, recording: Recording, *, domain_id: int | None = None,
                stop: Callable[[SampleCollector | None], bool] | None = None,
                progress: Callable[[float], None] | None = None, progress_period_s: float = 0.5,
-               extra_nodes: tuple = ()) -> RecordedRun:
+               extra_nodes: tuple = (), extra_strain_subscribers: int = 0) -> RecordedRun:
     """Run ``graph`` for ``recording.duration_s`` of rig time, recording it into its bag (module docstring).
 
     Parameters
@@ -145,11 +145,13 @@ def record_run(graph: GraphSpec, recording: Recording, *, domain_id: int | None 
     progress : called with the rig time (s) every ``progress_period_s`` of wall time
     extra_nodes : factories ``f(context) -> Node`` of more nodes in the graph's executor (in-process only),
         e.g. a continuation driver in place of the generator
+    extra_strain_subscribers : subscribers of every strain topic among ``extra_nodes`` (the plant waits for them)
     """
     if recording.bag_path.exists():
         raise BagError(f"bag {recording.bag_path} exists already; choose a new path (nothing was overwritten)")
     graph = graph.with_plant(duration_s=float(recording.duration_s),
-                             min_strain_subscribers=_subscribers_per_strain_topic(graph, recording.collect))
+                             min_strain_subscribers=_subscribers_per_strain_topic(graph, recording.collect)
+                             + int(extra_strain_subscribers))
     if recording.processes:
         if extra_nodes:
             raise BagError("extra nodes run in the graph's executor: record this run in-process (processes=False)")

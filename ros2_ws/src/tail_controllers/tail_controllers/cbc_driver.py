@@ -559,7 +559,7 @@ class ContinuationDriver:
         b = fourier_fit(t[half:], data[half:, 1 + first], f, s.harmonics)
         change = abs(abs(a.coefficients[0]) - abs(b.coefficients[0]))
         sigma = math.hypot(a.standard_error, b.standard_error)
-        settled = change <= max(s.steady_tolerance * abs(response[first].coefficients[0]), 4.0 * sigma)
+        settled = bool(change <= max(s.steady_tolerance * abs(response[first].coefficients[0]), 4.0 * sigma))
         elapsed_ns = end - self._trial_start_ns
         if not settled and elapsed_ns + self._ns(s.measure_s) <= self._ns(s.max_settle_s):
             self._open_window(self._trial)
