@@ -124,8 +124,34 @@ def reference() -> str:
             "| `sample_rate_hz` | `0.0` | Hz | >= 0 | rate the controller is started for; 0 = the rig's (from its "
             "description); any other rate than the rig's is refused |",
         ] + _rows(ControllerSetup, "", default_setup("right", plant))),
-    ] + _bag_nodes()
+    ] + _cbc_driver_node(plant) + _bag_nodes()
     return "\n".join(parts)
+
+
+def _cbc_driver_node(plant) -> list[str]:
+    """The control-based continuation driver (tail_controllers)."""
+    from tail_controllers.cbc_driver import PRIMARY_S_CURVE, CBCDriverSettings, default_driver_settings
+    from tail_controllers.cbc_driver_node import DriverNodeSettings
+
+    return [
+        "#### cbc_driver (`tail_controllers`): control-based continuation, in the excitation generator's place",
+        "",
+        "| direction | topic | type | content |",
+        "|---|---|---|---|",
+        "| sub | `/rig/description` | `std_msgs/String` | the rig's sample rate (waited for) |",
+        "| sub | `/right_tail/strain`, `/left_tail/strain` | `sensor_msgs/JointState` | the samples it fits |",
+        "| sub | `command` of each controlled tail | `sensor_msgs/JointState` | the control it fits (K V) |",
+        "| pub | `/excitation/segments` | `std_msgs/String` | JSON segments: the excitation of each trial, the "
+        "controllers' `cbc` references and gains as `controller` events (transient local) |",
+        "| pub | `/cbc/points` | `std_msgs/String` | JSON point documents (schema `tail_cbc_point/1`), one per "
+        "point, accepted or not, with every trial (transient local) |",
+        "",
+        _table("Node parameters (read-only):", _rows(DriverNodeSettings) + [
+            "| `model_file` | `''` | - | path | plant parameter file the rig facts (actuator gains, exciter "
+            "conversion, eta) come from; empty = the shipped one |"]),
+        _table("Continuation parameters (`cbc.*`, read-only; defaults: the primary S-curve of the README):",
+               _rows(CBCDriverSettings, "cbc.", default_driver_settings(plant, **PRIMARY_S_CURVE))),
+    ]
 
 
 def _bag_nodes() -> list[str]:
