@@ -160,7 +160,10 @@ def compare(params: PlantParameters, branch: AmplitudeBranch, amplitudes_ue: Seq
 
 
 def measured_folds(amplitudes_ue: Sequence[float], forcing_g: Sequence[float]) -> list[tuple[float, float]]:
-    """(A, F) of each fold of a measured branch: the vertex of the parabola through each extremum of F and its neighbours."""
+    """(A, F) of each fold of a measured branch: the vertex of a parabola through an extremum of F.
+
+    The parabola goes through the extremum and its two neighbours.
+    """
     a = np.asarray(amplitudes_ue, dtype=float)
     f = np.asarray(forcing_g, dtype=float)
     order = np.argsort(a)

@@ -376,7 +376,10 @@ def orbit_guess(case: ForcedCase, forcing_g: float, fundamentals_ue: Sequence[co
 
 def trace_through(params: PlantParameters, case: ForcedCase, start: PeriodicOrbit, low_ue: float, high_ue: float,
                   step_ue: float) -> AmplitudeBranch:
-    """The branch through ``start`` from ``low_ue`` to ``high_ue`` (grid ``step_ue`` from the start's amplitude both ways)."""
+    """The branch through ``start`` from ``low_ue`` to ``high_ue``.
+
+    The grid is ``step_ue`` from the start's amplitude, both ways.
+    """
     i = tail_index(case.tail)
     a0 = orbit_at_amplitude(params, case, start.amplitude_ue[i] if start.coefficients_ue.any() else low_ue, start)
     origin = a0.amplitude_ue[i]

@@ -186,7 +186,8 @@ class CBCDriverNode(Node):
 
     def _log(self, point: CBCPoint) -> None:
         first = self.settings.tails[0]
-        text = (f"point {point.index + 1}: A {point.amplitude_ue[tail_index(first)]:.3f} ue, F {point.forcing_g:.5f} g, "
+        text = (f"point {point.index + 1}: A {point.amplitude_ue[tail_index(first)]:.3f} ue, "
+                f"F {point.forcing_g:.5f} g, "
                 f"control fundamental {point.fundamental_invasiveness[first]:.3%} of the excitation, "
                 f"{point.newton_iterations} iteration(s), {point.rig_time_s:.1f} s")
         if point.accepted:

@@ -61,4 +61,3 @@ class ControlBasedContinuationLaw(ControlLaw):
     def step(self, sample: LawInput) -> float:
         r, rd = self.reference(sample.t_s)
         return self._kp * (r - sample.strain_ue) + self._kd * (rd - sample.velocity_ue_per_s)
-
