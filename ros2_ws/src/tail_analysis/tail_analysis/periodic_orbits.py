@@ -26,9 +26,10 @@ inside the unit circle. ``dF/dA`` along the branch follows from the same
 Jacobian (implicit differentiation); folds are its sign changes, located by
 Brent's method on ``A``.
 
-Tested against long-time integration of the ODE (stable points), against the
-exact response of a linear plant, and against the growth rate of a trajectory
-started on an unstable orbit (``test/test_periodic_orbits.py``).
+Tested against the exact steady response and Floquet multipliers of the linear plant
+(``test/test_periodic_orbits.py``), against long-time simulation of the rig at stable points
+(the open-loop sweep) and against control-based continuation on the simulated rig, unstable
+points included (``test/test_cbc.py``).
 """
 
 from __future__ import annotations
