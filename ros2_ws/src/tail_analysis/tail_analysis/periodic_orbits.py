@@ -47,7 +47,7 @@ from tail_model.integrator import integrate
 from tail_model.model import ModelCoefficients
 
 __all__ = ["ForcedCase", "PeriodicOrbit", "AmplitudeBranch", "orbit_at_amplitude", "orbit_at_forcing",
-           "trace_amplitude_branch", "trace_through", "settled_orbit", "orbit_guess", "EXCITATIONS"]
+           "trace_amplitude_branch", "settled_orbit", "orbit_guess", "EXCITATIONS"]
 
 #: ``primary``: the exciter PZTs, response at the excitation frequency; ``parametric``: the shaker, response at half.
 EXCITATIONS = ("primary", "parametric")
@@ -157,13 +157,6 @@ class AmplitudeBranch:
     def stable(self) -> np.ndarray:
         """(n,) stability of each orbit."""
         return np.array([o.stable for o in self.orbits])
-
-    def forcing_at(self, amplitude_ue: float) -> float:
-        """F at the controlled tail's amplitude ``amplitude_ue`` (cubic interpolation between orbits)."""
-        from scipy.interpolate import CubicSpline
-
-        a = self.amplitude_ue[:, tail_index(self.case.tail)]
-        return float(CubicSpline(a, self.forcing_g)(amplitude_ue))
 
 
 class _Shooter:
@@ -373,19 +366,3 @@ def orbit_guess(case: ForcedCase, forcing_g: float, fundamentals_ue: Sequence[co
     c = np.asarray(fundamentals_ue, dtype=complex)
     state = (c[0].real, -w * c[0].imag, c[1].real, -w * c[1].imag)
     return PeriodicOrbit(float(forcing_g), tuple(float(v) for v in state), c, np.zeros(0))
-
-
-def trace_through(params: PlantParameters, case: ForcedCase, start: PeriodicOrbit, low_ue: float, high_ue: float,
-                  step_ue: float) -> AmplitudeBranch:
-    """The branch through ``start`` from ``low_ue`` to ``high_ue``.
-
-    The grid is ``step_ue`` from the start's amplitude, both ways.
-    """
-    i = tail_index(case.tail)
-    a0 = orbit_at_amplitude(params, case, start.amplitude_ue[i] if start.coefficients_ue.any() else low_ue, start)
-    origin = a0.amplitude_ue[i]
-    up = trace_amplitude_branch(params, case, np.arange(origin, high_ue + step_ue, step_ue), a0)
-    down = trace_amplitude_branch(params, case, np.arange(origin, low_ue - step_ue, -step_ue), a0)
-    orbits = sorted(up.orbits + down.orbits[1:], key=lambda o: o.amplitude_ue[i])
-    folds = sorted(up.folds + down.folds, key=lambda o: o.amplitude_ue[i])
-    return AmplitudeBranch(case, tuple(orbits), tuple(folds))

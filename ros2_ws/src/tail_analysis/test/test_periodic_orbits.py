@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from tail_analysis.periodic_orbits import ForcedCase, orbit_at_amplitude, trace_amplitude_branch
+from tail_analysis.periodic_orbits import ForcedCase, orbit_at_amplitude, settled_orbit, trace_amplitude_branch
 from tail_common.parameters import load_plant_parameters
 
 PLANT = load_plant_parameters()
@@ -49,3 +49,12 @@ def test_linear_branch_has_no_fold_and_force_proportional_to_amplitude():
     branch = trace_amplitude_branch(LINEAR, case, [20.0, 40.0, 80.0])
     assert not branch.folds and branch.stable.all()
     assert branch.forcing_g / branch.forcing_g[0] == pytest.approx([1.0, 2.0, 4.0], rel=1e-6)
+
+
+def test_settled_orbit_is_where_the_nonlinear_trajectory_from_rest_goes():
+    case = ForcedCase("primary", 8.8, (1.0, 0.0), tail="right", steps_per_period=256)
+    settled = settled_orbit(PLANT, case, 0.9, state0=(0.0, 0.0, 0.0, 0.0), settle_periods=400)
+    # the same orbit found from the other end: Newton on F at the settled orbit's amplitude, from the linear guess
+    by_amplitude = orbit_at_amplitude(PLANT, case, settled.amplitude_ue[0])
+    assert settled.stable and by_amplitude.forcing_g == pytest.approx(0.9, rel=1e-8)
+    assert np.allclose(settled.state0, by_amplitude.state0, rtol=1e-6, atol=1e-6)
