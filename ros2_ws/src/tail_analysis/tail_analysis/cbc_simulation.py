@@ -5,8 +5,10 @@
 (``tail_controllers.core``) on the controlled tails: the driver takes every sample and
 the command that answered it, and the rig pulls the driver's next segment when it
 needs one -- exactly what the plant node, the controller nodes and the driver node do
-in lockstep, without the middleware. Studies and fast tests use it; the acceptance
-runs go through the graph (``tail_bringup.cbc``).
+in lockstep, without the middleware. The tests of the continuation and
+``scripts/cbc_s_curve.py`` use it; ``tail_bringup.cbc.run_cbc`` runs the same continuation through
+the node graph, and its recorded points equal these, number for number
+(``tail_bringup/test/test_cbc_graph.py``).
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ quadratic damping, coupling and every harmonic as the plant integrates them),
 forced either by the exciter PZTs (primary resonance, ``d_i = F K_e g_i cos(Omega t +
 tau_i)``, response at Omega) or by the shaker (principal parametric resonance,
 ``ab = F cos(Omega t)``, response at Omega / 2). It is the model side of
-control-based continuation (``tail_bringup.cbc``): the branch is parameterised
+control-based continuation (``cbc_comparison``): the branch is parameterised
 the way the experiment parameterises it, by the fundamental amplitude ``A`` of
 one tail's response at the response frequency, with the forcing amplitude ``F``
 an unknown. A force-response curve ``F(A)`` at a fixed frequency has no fold in

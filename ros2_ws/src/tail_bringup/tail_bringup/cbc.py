@@ -16,7 +16,13 @@ tail_controllers cbc_driver`` beside ``ros2 launch tail_bringup rig.launch.py``
 without a generator); the driver holds its first trial until the plant, every
 controller and the recorder subscribe to the segments, and the plant waits for
 the driver's strain subscriptions, so the run starts at sample 0 and is
-deterministic.
+deterministic. In lockstep the plant waits (rig time stands still) while the
+driver fits a window and computes the next trial; on a loaded machine that can
+take longer than the controllers' wall-clock watchdog (1 s), whose trip would
+ramp the command from 0 V and make the run depend on the machine's speed, so
+:func:`cbc_graph` sets ``safety.watchdog_timeout_s`` to
+:data:`LOCKSTEP_WATCHDOG_TIMEOUT_S` unless ``controller_setup`` says otherwise
+(the rig bridge runs in real time and keeps the 1 s watchdog).
 """
 
 from __future__ import annotations
@@ -33,7 +39,10 @@ from tail_controllers.cbc_driver import CBCDriverSettings
 from .graph_spec import ControllerSpec, GraphSpec, PlantSpec
 from .recorded_run import RecordedRun, Recording, record_run
 
-__all__ = ["CBCRun", "cbc_graph", "run_cbc"]
+__all__ = ["CBCRun", "cbc_graph", "run_cbc", "LOCKSTEP_WATCHDOG_TIMEOUT_S"]
+
+#: Controllers' watchdog timeout (wall s) in a lockstep continuation (module docstring).
+LOCKSTEP_WATCHDOG_TIMEOUT_S = 600.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,7 +59,10 @@ def cbc_graph(settings: CBCDriverSettings, plant: PlantSpec | None = None,
     plant = plant or PlantSpec()
     waits = "both" if len(settings.tails) == 2 else settings.tails[0]
     plant = plant.replace(wait_for_controllers=waits)
-    controllers = {t: (ControllerSpec({"law": "cbc", **dict(controller_setup or {})}) if t in settings.tails else None)
+    setup = dict(controller_setup or {})
+    if plant.settings.mode == "lockstep":
+        setup.setdefault("safety.watchdog_timeout_s", LOCKSTEP_WATCHDOG_TIMEOUT_S)
+    controllers = {t: (ControllerSpec({"law": "cbc", **setup}) if t in settings.tails else None)
                    for t in ("right", "left")}
     return GraphSpec(plant=plant, generator=None, controllers=controllers)
 
