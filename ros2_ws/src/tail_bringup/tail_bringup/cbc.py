@@ -22,7 +22,11 @@ take longer than the controllers' wall-clock watchdog (1 s), whose trip would
 ramp the command from 0 V and make the run depend on the machine's speed, so
 :func:`cbc_graph` sets ``safety.watchdog_timeout_s`` to
 :data:`LOCKSTEP_WATCHDOG_TIMEOUT_S` unless ``controller_setup`` says otherwise
-(the rig bridge runs in real time and keeps the 1 s watchdog).
+(the rig bridge runs in real time and keeps the 1 s watchdog). For the same
+reason the plant's ``command_timeout_s`` (after which it holds a controller's
+last command and stops waiting for it) is raised to the same value unless the
+given plant spec already differs from the default: a continuation is only
+meaningful with every command answered.
 """
 
 from __future__ import annotations
@@ -35,13 +39,14 @@ from tail_bags.reader import json_documents
 from tail_common.config import flatten, to_mapping
 from tail_common.topics import CBC_POINT_SCHEMA, CBC_POINTS_TOPIC
 from tail_controllers.cbc_driver import CBCDriverSettings
+from tail_plant_sim.settings import PlantNodeSettings
 
 from .graph_spec import ControllerSpec, GraphSpec, PlantSpec
 from .recorded_run import RecordedRun, Recording, record_run
 
 __all__ = ["CBCRun", "cbc_graph", "run_cbc", "LOCKSTEP_WATCHDOG_TIMEOUT_S"]
 
-#: Controllers' watchdog timeout (wall s) in a lockstep continuation (module docstring).
+#: Controllers' watchdog and the plant's command timeout (wall s) in a lockstep continuation (module docstring).
 LOCKSTEP_WATCHDOG_TIMEOUT_S = 600.0
 
 
@@ -58,7 +63,10 @@ def cbc_graph(settings: CBCDriverSettings, plant: PlantSpec | None = None,
     """The graph a continuation runs on: no generator, a ``cbc`` controller on each of ``settings.tails``."""
     plant = plant or PlantSpec()
     waits = "both" if len(settings.tails) == 2 else settings.tails[0]
-    plant = plant.replace(wait_for_controllers=waits)
+    changes = {"wait_for_controllers": waits}
+    if plant.settings.mode == "lockstep" and plant.settings.command_timeout_s == PlantNodeSettings().command_timeout_s:
+        changes["command_timeout_s"] = LOCKSTEP_WATCHDOG_TIMEOUT_S
+    plant = plant.replace(**changes)
     setup = dict(controller_setup or {})
     if plant.settings.mode == "lockstep":
         setup.setdefault("safety.watchdog_timeout_s", LOCKSTEP_WATCHDOG_TIMEOUT_S)
