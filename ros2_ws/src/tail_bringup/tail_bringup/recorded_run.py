@@ -205,9 +205,12 @@ def _run_in_process(graph: GraphSpec, recording: Recording, *, domain_id, stop, 
             if deadline is not None and time.monotonic() > deadline:
                 raise TimeoutError(f"the run did not finish within {timeout_s:g} s of wall time")
         tick(graph.plant.rig.t_s, force=True)
-        # every sample the plant published (a run stopped early on a loaded machine: the recorder may lag)
-        _spin_until_received(graph.executor, rec, {strain_topic(t): graph.plant.rig.k for t in TAILS},
-                             CATCH_UP_WAIT_S)
+        # every sample the plant published and every answer (on a loaded machine the recorder may lag behind a
+        # run that ended early); a controller that stopped answering is not waited for past CATCH_UP_WAIT_S
+        n = graph.plant.rig.k
+        _spin_until_received(graph.executor, rec, {strain_topic(t): n for t in TAILS}, CATCH_UP_WAIT_S)
+        _spin_until_received(graph.executor, rec, {command_topic(t): n for t in graph.spec.present_tails},
+                             CATCH_UP_WAIT_S, required=False)
         spin_until_quiet(graph.executor, rec, QUIET_S, 10.0)
         stats = rec.close()
         fault = str(graph.plant.fault) if graph.plant.fault else None
@@ -215,8 +218,12 @@ def _run_in_process(graph: GraphSpec, recording: Recording, *, domain_id, stop, 
     return RecordedRun(recording.bag_path, rig_time_s, time.monotonic() - wall0, fault, stats, stopped)
 
 
-def _spin_until_received(executor, rec: BagRecorderNode, counts: Mapping[str, int], timeout_s: float) -> None:
-    """Spin until the in-process recorder has taken ``counts[topic]`` messages on each topic (BagError if not)."""
+def _spin_until_received(executor, rec: BagRecorderNode, counts: Mapping[str, int], timeout_s: float,
+                         required: bool = True) -> None:
+    """Spin until the in-process recorder has taken ``counts[topic]`` messages on each topic.
+
+    After ``timeout_s``: :class:`BagError` if ``required``, else return.
+    """
     deadline = time.monotonic() + timeout_s
     while True:
         taken = rec.topic_counts
@@ -224,6 +231,8 @@ def _spin_until_received(executor, rec: BagRecorderNode, counts: Mapping[str, in
         if not missing:
             return
         if time.monotonic() > deadline:
+            if not required:
+                return
             raise BagError("bag_recorder did not get " + ", ".join(
                 f"{t} ({taken.get(t, 0)} of {n} messages)" for t, n in sorted(missing.items()))
                 + f" within {timeout_s:g} s of the run's end: the bag would be incomplete")
