@@ -207,8 +207,10 @@ def _run_in_process(graph: GraphSpec, recording: Recording, *, domain_id, stop, 
         tick(graph.plant.rig.t_s, force=True)
         # every sample the plant published and every answer (on a loaded machine the recorder may lag behind a
         # run that ended early); a controller that stopped answering is not waited for past CATCH_UP_WAIT_S
+        # (per topic the messages arrive in order: the plant's samples before the current one, and its resends)
         n = graph.plant.rig.k
-        _spin_until_received(graph.executor, rec, {strain_topic(t): n for t in TAILS}, CATCH_UP_WAIT_S)
+        _spin_until_received(graph.executor, rec, {strain_topic(t): n + graph.plant.counters["resends"] for t in TAILS},
+                             CATCH_UP_WAIT_S)
         _spin_until_received(graph.executor, rec, {command_topic(t): n for t in graph.spec.present_tails},
                              CATCH_UP_WAIT_S, required=False)
         spin_until_quiet(graph.executor, rec, QUIET_S, 10.0)
