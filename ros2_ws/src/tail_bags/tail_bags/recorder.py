@@ -415,11 +415,6 @@ class BagRecorderNode(Node):
         """Messages taken so far (queued or written)."""
         return self.writer.received
 
-    @property
-    def topic_counts(self) -> dict[str, int]:
-        """Messages taken so far per recorded topic (0 for a subscribed topic without messages yet)."""
-        return {topic: self._counts[topic] for topic in self._subs}
-
     def close(self) -> WriterStats:
         """Stop subscribing, write everything queued and close the bag (idempotent)."""
         if not self._closing:

@@ -205,40 +205,11 @@ def _run_in_process(graph: GraphSpec, recording: Recording, *, domain_id, stop, 
             if deadline is not None and time.monotonic() > deadline:
                 raise TimeoutError(f"the run did not finish within {timeout_s:g} s of wall time")
         tick(graph.plant.rig.t_s, force=True)
-        # every sample the plant published and every answer (on a loaded machine the recorder may lag behind a
-        # run that ended early); a controller that stopped answering is not waited for past CATCH_UP_WAIT_S
-        # (per topic the messages arrive in order: the plant's samples before the current one, and its resends)
-        n = graph.plant.rig.k
-        _spin_until_received(graph.executor, rec, {strain_topic(t): n + graph.plant.counters["resends"] for t in TAILS},
-                             CATCH_UP_WAIT_S)
-        _spin_until_received(graph.executor, rec, {command_topic(t): n for t in graph.spec.present_tails},
-                             CATCH_UP_WAIT_S, required=False)
         spin_until_quiet(graph.executor, rec, QUIET_S, 10.0)
         stats = rec.close()
         fault = str(graph.plant.fault) if graph.plant.fault else None
         rig_time_s = graph.plant.rig.t_s
     return RecordedRun(recording.bag_path, rig_time_s, time.monotonic() - wall0, fault, stats, stopped)
-
-
-def _spin_until_received(executor, rec: BagRecorderNode, counts: Mapping[str, int], timeout_s: float,
-                         required: bool = True) -> None:
-    """Spin until the in-process recorder has taken ``counts[topic]`` messages on each topic.
-
-    After ``timeout_s``: :class:`BagError` if ``required``, else return.
-    """
-    deadline = time.monotonic() + timeout_s
-    while True:
-        taken = rec.topic_counts
-        missing = {t: n for t, n in counts.items() if t in taken and taken[t] < n}
-        if not missing:
-            return
-        if time.monotonic() > deadline:
-            if not required:
-                return
-            raise BagError("bag_recorder did not get " + ", ".join(
-                f"{t} ({taken.get(t, 0)} of {n} messages)" for t, n in sorted(missing.items()))
-                + f" within {timeout_s:g} s of the run's end: the bag would be incomplete")
-        executor.spin_once(timeout_sec=0.05)
 
 
 def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, tick) -> RecordedRun:
