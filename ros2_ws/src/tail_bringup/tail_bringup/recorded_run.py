@@ -151,7 +151,8 @@ def _with_command_subscribers(spec: GraphSpec, collect: bool) -> GraphSpec:
 
 def record_run(graph: GraphSpec, recording: Recording, *, domain_id: int | None = None,
                stop: Callable[[SampleCollector | None], bool] | None = None,
-               progress: Callable[[float], None] | None = None, progress_period_s: float = 0.5) -> RecordedRun:
+               progress: Callable[[float], None] | None = None, progress_period_s: float = 0.5,
+               extra_nodes: tuple = (), extra_strain_subscribers: int = 0) -> RecordedRun:
     """Run ``graph`` for ``recording.duration_s`` of rig time, recording it into its bag (module docstring).
 
     Parameters
@@ -161,6 +162,9 @@ def record_run(graph: GraphSpec, recording: Recording, *, domain_id: int | None 
     domain_id : DDS domain (None = the environment's ROS_DOMAIN_ID)
     stop : ``stop(collector)`` -> True ends the run early (checked while spinning)
     progress : called with the rig time (s) every ``progress_period_s`` of wall time
+    extra_nodes : factories ``f(context) -> Node`` of more nodes in the graph's executor (in-process only),
+        e.g. a continuation driver in place of the generator
+    extra_strain_subscribers : subscribers of every strain topic among ``extra_nodes`` (the plant waits for them)
 
     Raises :class:`BagError` at once when the recorder cannot write (the disk is full: within one segment) or
     a graph process exits during the run, and :class:`InvalidRunError` after a complete run whose lockstep
@@ -170,10 +174,16 @@ def record_run(graph: GraphSpec, recording: Recording, *, domain_id: int | None 
         raise BagError(f"bag {recording.bag_path} exists already; choose a new path (nothing was overwritten)")
     graph = _with_command_subscribers(graph, recording.collect)
     graph = graph.with_plant(duration_s=float(recording.duration_s),
-                             min_strain_subscribers=_subscribers_per_strain_topic(graph, recording.collect),
+                             min_strain_subscribers=_subscribers_per_strain_topic(graph, recording.collect)
+                             + int(extra_strain_subscribers),
                              pacing_subscribers=int(recording.recorder_settings().acknowledge_samples))
-    runner = _run_processes if recording.processes else _run_in_process
-    run = runner(graph, recording, domain_id=domain_id, stop=stop, tick=_Ticker(progress, progress_period_s))
+    tick = _Ticker(progress, progress_period_s)
+    if recording.processes:
+        if extra_nodes:
+            raise BagError("extra nodes run in the graph's executor: record this run in-process (processes=False)")
+        run = _run_processes(graph, recording, domain_id=domain_id, stop=stop, tick=tick)
+    else:
+        run = _run_in_process(graph, recording, domain_id=domain_id, stop=stop, tick=tick, extra_nodes=extra_nodes)
     if run.invalid:
         raise InvalidRunError(f"the lockstep run recorded in {run.bag_path} is invalid: {run.invalid}; its samples "
                               "are not the deterministic ones (the bag is kept); rerun it")
@@ -195,7 +205,7 @@ class _Ticker:
             self.progress(rig_time_s)
 
 
-def _run_in_process(graph: GraphSpec, recording: Recording, *, domain_id, stop, tick) -> RecordedRun:
+def _run_in_process(graph: GraphSpec, recording: Recording, *, domain_id, stop, tick, extra_nodes=()) -> RecordedRun:
     from rclpy.parameter import Parameter
 
     collect, timeout_s = recording.collect, recording.timeout_s
@@ -203,6 +213,7 @@ def _run_in_process(graph: GraphSpec, recording: Recording, *, domain_id, stop, 
     extra = [lambda c: BagRecorderNode(context=c, parameter_overrides=overrides)]
     if collect:
         extra.append(lambda c: SampleCollector(context=c))
+    extra.extend(extra_nodes)
     wall0 = time.monotonic()
     deadline = None if timeout_s is None else wall0 + timeout_s
     with InProcessGraph(graph, extra=tuple(extra), domain_id=domain_id) as graph:
