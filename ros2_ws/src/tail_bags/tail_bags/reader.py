@@ -56,6 +56,7 @@ from rosbags.rosbag2 import Reader, ReaderError
 
 from tail_common.cdr import CdrError, accel_stamped_layout, joint_state_layout
 from tail_common.errors import BagError, ConfigError
+from tail_common.json_documents import decode_document
 from tail_common.parameters import TAILS
 from tail_common.run_record import RunRecord
 from tail_common.segments import decode
@@ -90,7 +91,7 @@ def _memoize_mcap_qos() -> None:
 _memoize_mcap_qos()
 
 __all__ = ["TopicInfo", "BagInfo", "BagData", "ParameterChange", "bag_info", "iter_messages", "read_bag",
-           "parameter_changes", "decode_joint_states", "decode_accel_z", "describe", "sample_gaps"]
+           "json_documents", "parameter_changes", "decode_joint_states", "decode_accel_z", "describe", "sample_gaps"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -358,6 +359,22 @@ def sample_gaps(t_ns: np.ndarray, period_ns: int | None) -> tuple:
     steps = np.diff(t_ns)
     where = np.flatnonzero(steps != period_ns)
     return tuple((int(t_ns[i] + period_ns), int(t_ns[i + 1] - period_ns)) for i in where if steps[i] > period_ns)
+
+
+def json_documents(path: str | pathlib.Path, topic: str, schema: str) -> list[dict]:
+    """The JSON documents of schema ``schema`` recorded on the ``std_msgs/String`` topic ``topic``, in bag order.
+
+    :class:`BagError` if one is not such a document (one line naming it).
+    """
+    store = typestore()
+    out = []
+    for _, t_ns, data in iter_messages(path, [topic]):
+        try:
+            out.append(decode_document(store.deserialize_cdr(data, "std_msgs/msg/String").data, schema,
+                                       f"{topic} message"))
+        except ConfigError as err:
+            raise BagError(f"bag {path}: {err}") from None
+    return out
 
 
 @dataclasses.dataclass(frozen=True)

@@ -24,6 +24,8 @@ topic                      type                            content
                                                            every sample topic (stamp; frame_id = who)
 ``/identification/result`` ``std_msgs/String``             JSON identified parameters (latched)
 ``/identification/identify`` ``std_srvs/Trigger`` (service) run the identification now
+``/cbc/points``            ``std_msgs/String``             JSON points of a control-based continuation
+                                                           (one per point, with its iterations)
 =========================  ==============================  =========================================
 
 ``JointState`` is used as "a stamped, named, generalized coordinate": each
@@ -56,6 +58,8 @@ __all__ = [
     "SAMPLE_ACK_TOPIC",
     "IDENTIFICATION_RESULT_TOPIC",
     "IDENTIFY_SERVICE",
+    "CBC_POINTS_TOPIC",
+    "CBC_POINT_SCHEMA",
 ]
 
 BASE_ACCEL_TOPIC = "/base/accel"
@@ -78,6 +82,10 @@ PROGRAM_SCHEMA = "tail_excitation_program/1"
 #: The identification node's results (JSON in std_msgs/String, latched) and its service (std_srvs/Trigger).
 IDENTIFICATION_RESULT_TOPIC = "/identification/result"
 IDENTIFY_SERVICE = "/identification/identify"
+#: Points of a control-based continuation run (JSON in std_msgs/String, reliable, latched), one message per point.
+CBC_POINTS_TOPIC = "/cbc/points"
+#: Schema of a point document (tail_controllers.cbc_driver.CBCPoint.to_document).
+CBC_POINT_SCHEMA = "tail_cbc_point/1"
 
 
 def tail_namespace(tail: str) -> str:
