@@ -54,7 +54,7 @@ def test_a_parameter_change_is_logged_with_the_callers_node_name_and_rig_facts_a
     # gains), less use_sim_time: the two cannot drift apart.
     declared = {n for n in controller._parameters if not controller.describe_parameter(n).read_only}
     allowed = {n for n in controller._parameters if is_writable("tail_controller", n)}
-    assert allowed == declared - {"use_sim_time"} and len(allowed) == 27
+    assert allowed == declared - {"use_sim_time"} and len(allowed) == 40
     operator = add(Node("rig_operator", context=context, namespace="/lab"))
     client = AsyncParameterClient(operator, "/right_tail/tail_controller")
     results = _set(executor, client, [Parameter("law", value="ppf"), Parameter("use_sim_time", value=False),

@@ -89,7 +89,7 @@ TYPE_DESCRIPTION_SERVICE = "get_type_description"
 #: these parameters); its setup (limits, tail, model, rate, watchdog, power) and ``use_sim_time`` are not.
 RUN_TIME_WRITABLE: dict[str, tuple[str, ...]] = {
     "tail_controller": ("law", "enabled", "transfer_time_s", "velocity.*", "linear_velocity.*", "cubic_velocity.*",
-                        "ppf.*", "saturation.*", "tracker.*", "neural.*"),
+                        "ppf.*", "saturation.*", "tracker.*", "neural.*", "cbc.*"),
 }
 
 
