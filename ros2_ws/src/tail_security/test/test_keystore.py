@@ -16,7 +16,6 @@ import stat
 import subprocess
 import xml.etree.ElementTree as ElementTree
 
-import pytest
 from cryptography import x509
 
 from tail_common.access_policy import ENCLAVES
@@ -24,13 +23,13 @@ from tail_common.security import ENCLAVE_FILES
 from tail_security.keystore import create_keystore
 
 OPENSSL = shutil.which("openssl")
-needs_openssl = pytest.mark.skipif(OPENSSL is None, reason="Debian's openssl is not installed: the signatures "
-                                   "cannot be verified independently here (apt-get install openssl)")
 ROLES = ["plant", "generator", "right_controller", "left_controller", "recorder", "identification", "monitor",
          "operator"]
 
 
 def _openssl(*args):
+    # The independent check of the signatures: a failure, not a skip, where Debian's openssl is missing.
+    assert OPENSSL is not None, "Debian's openssl is not installed: apt-get install openssl"
     return subprocess.run([OPENSSL, *args], capture_output=True, timeout=30)
 
 
@@ -75,7 +74,6 @@ def test_the_keystore_has_the_sros2_layout_and_private_keys_only_for_their_owner
         assert not cert.extensions.get_extension_for_class(x509.BasicConstraints).value.ca
 
 
-@needs_openssl
 def test_every_certificate_chains_to_the_ca_and_no_other(keystore, tmp_path):
     other = create_keystore(tmp_path / "other", domain_id=7)
     for role in ROLES:
@@ -86,7 +84,6 @@ def test_every_certificate_chains_to_the_ca_and_no_other(keystore, tmp_path):
         assert refused.returncode != 0
 
 
-@needs_openssl
 def test_governance_and_permissions_are_signed_by_the_permissions_ca_and_a_changed_byte_breaks_them(
         keystore, tmp_path):
     ca = keystore / "public" / "permissions_ca.cert.pem"
@@ -111,7 +108,6 @@ def test_governance_and_permissions_are_signed_by_the_permissions_ca_and_a_chang
                     str(other / "public" / "permissions_ca.cert.pem")).returncode != 0
 
 
-@needs_openssl
 def test_each_permissions_document_is_for_its_own_certificate_on_the_keystores_domain_and_denies_by_default(
         keystore):
     for path, (_, _, root) in _grants(keystore).items():
@@ -144,7 +140,6 @@ _SOLE_WRITERS = {
 }
 
 
-@needs_openssl
 def test_least_privilege_only_the_named_enclaves_may_write_the_rigs_topics_and_requests(keystore):
     grants = _grants(keystore)
     for topic, writers in _SOLE_WRITERS.items():

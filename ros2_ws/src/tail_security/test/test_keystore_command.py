@@ -64,8 +64,7 @@ def _swapped_certificate(ks, tmp_path):
 
 
 def _forged_permissions(ks, tmp_path):
-    if shutil.which("openssl") is None:
-        pytest.skip("no openssl on the PATH: tail_keystore check cannot verify signatures here")
+    assert shutil.which("openssl") is not None, "no openssl on the PATH (apt-get install openssl)"  # (a failure)
     path = ks / "enclaves" / "tail_rig" / "monitor" / "permissions.p7s"
     signed = path.read_bytes()
     os.remove(path)  # (a copy of the keystore: its files are not the session keystore's)

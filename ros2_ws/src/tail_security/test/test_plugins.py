@@ -14,7 +14,6 @@ import shutil
 import subprocess
 import sys
 
-import pytest
 
 from tail_common.security import FASTRTPS_NO_SECURITY_MESSAGE, loaded_library_path, security_support
 from tail_common.testing import repository_root
@@ -32,8 +31,7 @@ else:
 
 
 def _security_symbols(library: str) -> int:
-    if shutil.which("nm") is None:
-        pytest.skip("nm (binutils) is not installed: the symbol table cannot be read here")
+    assert shutil.which("nm") is not None, "nm is not installed: apt-get install binutils"  # (a failure, not a skip)
     listing = subprocess.run(["nm", "-D", "--defined-only", library], capture_output=True, text=True, timeout=60)
     assert listing.returncode == 0 and listing.stdout.count("\n") > 1000, listing.stderr  # (a real table)
     return sum("8security" in line for line in listing.stdout.splitlines())  # (the mangled namespace)
