@@ -388,6 +388,13 @@ class BagRecorderNode(Node):
                 if self._since_ack >= self.settings.ack_every_samples:
                     self._acknowledge()
 
+    def taken_through_ns(self) -> int:
+        """The newest sample instant taken on every sample topic (-1 before one of them has any; with
+        ``acknowledge_samples``)."""
+        if len(self._taken_ns) < len(self._sample_topics):
+            return -1
+        return min(self._taken_ns.values())
+
     def _acknowledge(self) -> None:
         """Publish the newest sample taken on every sample topic, if it advanced and the writer keeps up."""
         if len(self._taken_ns) < len(self._sample_topics) or self._closing:

@@ -251,6 +251,12 @@ def _run_in_process(graph: GraphSpec, recording: Recording, *, domain_id, stop, 
             if deadline is not None and time.monotonic() > deadline:
                 raise TimeoutError(f"the run did not finish within {timeout_s:g} s of wall time")
         tick(graph.plant.rig.t_s, force=True)
+        # Every sample the plant published is taken before the recorder stops: a quiet second alone is a
+        # timing assumption (on a loaded machine the last second of a stopped run arrived after such a pause).
+        last_ns = graph.plant.published_sample_ns
+        wait_until = time.monotonic() + CATCH_UP_WAIT_S
+        while last_ns is not None and rec.taken_through_ns() < last_ns and time.monotonic() < wait_until:
+            graph.spin_once()
         spin_until_quiet(graph.executor, rec, QUIET_S, 10.0)
         stats = rec.close()
         fault = str(graph.plant.fault) if graph.plant.fault else None

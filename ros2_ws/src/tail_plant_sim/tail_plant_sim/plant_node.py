@@ -234,6 +234,11 @@ class PlantSimulatorNode(Node):
         else:
             self._advance_ready()
 
+    @property
+    def published_sample_ns(self) -> int | None:
+        """The instant of the newest sample published (None before the first)."""
+        return self._sample_ns if self._published_k >= 0 else None
+
     # -- inputs -------------------------------------------------------------------------
     def _on_rig_description(self, description, error: str | None) -> None:
         """Another rig on the domain: refuse to start if it started first, else count it (module docstring)."""
