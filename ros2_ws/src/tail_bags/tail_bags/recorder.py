@@ -389,8 +389,7 @@ class BagRecorderNode(Node):
                     self._acknowledge()
 
     def taken_through_ns(self) -> int:
-        """The newest sample instant taken on every sample topic (-1 before one of them has any; with
-        ``acknowledge_samples``)."""
+        """The newest sample instant taken on every sample topic (-1 until each has one; acknowledge_samples)."""
         if len(self._taken_ns) < len(self._sample_topics):
             return -1
         return min(self._taken_ns.values())
