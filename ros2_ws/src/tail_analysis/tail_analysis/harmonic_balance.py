@@ -69,7 +69,7 @@ from tail_common.errors import ConfigError
 from tail_common.parameters import TAILS, PlantParameters
 
 from .floquet import exponents, gauss_nodes, monodromy
-from .modulation import PARAMETERS, CaseConfig, ModulationSystem
+from .modulation import PARAMETERS, CaseConfig, ModulationSystem, oscillator_labels
 
 
 __all__ = ["HarmonicBalanceSettings", "HarmonicBalanceSystem"]
@@ -453,11 +453,8 @@ class HarmonicBalanceSystem:
         return np.abs(u).max(axis=-1)
 
     def labels(self) -> tuple[str, ...]:
-        """Names of the oscillators in state order, e.g. ('right', 'left', 'right_absorber', ...)."""
-        names = tuple(TAILS[t] for t in self.tails)
-        if self.case.has_absorbers:
-            names = names + tuple(f"{n}_absorber" for n in names)
-        return names
+        """Names of the oscillators in state order (:func:`~tail_analysis.modulation.oscillator_labels`)."""
+        return oscillator_labels(self.case)
 
     def symmetric_image(self, x: np.ndarray) -> np.ndarray | None:
         """The solution's image under the ODE's Z2 symmetry, or None: u -> -u (parametric), u_f -> -u_f (saturation)."""

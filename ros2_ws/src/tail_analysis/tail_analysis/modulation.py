@@ -202,6 +202,14 @@ class _Coefficients:
 _COEFFICIENT_FIELDS = tuple(f.name for f in dataclasses.fields(_Coefficients))
 
 
+def oscillator_labels(case: CaseConfig) -> tuple[str, ...]:
+    """Names of a case's oscillators in state order, e.g. ('right', 'left', 'right_absorber', ...)."""
+    names = tuple(TAILS[t] for t in case.free_tails)
+    if case.has_absorbers:
+        names = names + tuple(f"{n}_absorber" for n in names)
+    return names
+
+
 class ModulationSystem:
     """The modulation equations of one case at one operating point: x' = f(x).
 
@@ -461,11 +469,8 @@ class ModulationSystem:
         return np.hypot(x[0::2], x[1::2])
 
     def labels(self) -> tuple[str, ...]:
-        """Names of the oscillators in state order, e.g. ('right', 'left', 'right_absorber', ...)."""
-        names = tuple(TAILS[t] for t in self.tails)
-        if self.case.has_absorbers:
-            names = names + tuple(f"{n}_absorber" for n in names)
-        return names
+        """Names of the oscillators in state order (:func:`oscillator_labels`)."""
+        return oscillator_labels(self.case)
 
     def symmetric_image(self, x: np.ndarray) -> np.ndarray | None:
         """The equilibrium's image under the system's Z2 symmetry, or None if it has none.
