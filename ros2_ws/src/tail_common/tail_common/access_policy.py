@@ -21,6 +21,8 @@ enclave                        runs
 ``/tail_rig/left_controller``  the left tail's controller (``/left_tail/tail_controller``)
 ``/tail_rig/recorder``         the bag recorder
 ``/tail_rig/identification``   the identification node
+``/tail_rig/cbc_driver``       the control-based continuation driver (``/cbc_driver``), which takes the
+                               generator's place in a CBC run
 ``/tail_rig/monitor``          read-only tools: the main job's and the runner's monitor, collectors,
                                ``ros2 topic echo``, ``ros2 param get``
 ``/tail_rig/operator``         the operator's tools: ``ros2 param set`` on a controller, its
@@ -28,7 +30,9 @@ enclave                        runs
 =============================  ==================================================================
 
 Least privilege, as the issue states it: only the generator publishes segments
-(and the program and its progress); only a tail's controller publishes that
+(and the program and its progress) -- or, in a control-based continuation run,
+the CBC driver, which is the excitation source there and publishes nothing
+else but its points; only a tail's controller publishes that
 tail's command (and power); only the plant (or bridge) publishes strain, the
 base acceleration, the clock and the rig description; only the operator may
 set a controller's parameters or call ``enable``, the recorder's ``stop`` or
@@ -60,9 +64,9 @@ import dataclasses
 import fnmatch
 
 from .parameters import TAILS
-from .topics import (BASE_ACCEL_TOPIC, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, IDENTIFICATION_RESULT_TOPIC, IDENTIFY_SERVICE,
-                     PROGRAM_TOPIC, PROGRESS_TOPIC, RIG_DESCRIPTION_TOPIC, SEGMENTS_TOPIC, command_topic,
-                     enable_service, power_topic, strain_topic)
+from .topics import (BASE_ACCEL_TOPIC, CBC_POINTS_TOPIC, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, IDENTIFICATION_RESULT_TOPIC,
+                     IDENTIFY_SERVICE, PROGRAM_TOPIC, PROGRESS_TOPIC, RIG_DESCRIPTION_TOPIC, SEGMENTS_TOPIC,
+                     command_topic, enable_service, power_topic, strain_topic)
 
 __all__ = ["Enclave", "ENCLAVES", "ENCLAVE_ROOT", "PARAMETER_SERVICES", "READ_PARAMETER_SERVICES",
            "RUN_TIME_WRITABLE", "PARAMETER_EVENTS_TOPIC", "ROSOUT_TOPIC", "RECORDER_STOP_SERVICE",
@@ -197,6 +201,11 @@ def _build() -> dict[str, Enclave]:
                 subscribe=strain + (BASE_ACCEL_TOPIC, PROGRESS_TOPIC) + _PUBLIC_READ
                 + _own_events(("/identification",), ()),
                 serve=_own(("/identification",)) + (IDENTIFY_SERVICE,)),
+        Enclave(f"{ENCLAVE_ROOT}/cbc_driver", "the control-based continuation driver (the generator's place in a "
+                "CBC run)", ("/cbc_driver",),
+                publish=(SEGMENTS_TOPIC, CBC_POINTS_TOPIC) + _PLUMBING_PUBLISH + _own_events(("/cbc_driver",), ()),
+                subscribe=strain + commands + _PUBLIC_READ + _own_events(("/cbc_driver",), ()),
+                serve=_own(("/cbc_driver",))),
         Enclave(f"{ENCLAVE_ROOT}/monitor", "read-only tools: monitors, collectors, topic echo, param get",
                 TOOL_NODES, publish=_PLUMBING_PUBLISH, subscribe=(_EVERY_TOPIC,), serve=_tool_services(),
                 call=_READ_EVERY_NODE + (RECORDER_STATUS_SERVICE,)),

@@ -23,8 +23,8 @@ from tail_common.security import ENCLAVE_FILES
 from tail_security.keystore import create_keystore
 
 OPENSSL = shutil.which("openssl")
-ROLES = ["plant", "generator", "right_controller", "left_controller", "recorder", "identification", "monitor",
-         "operator"]
+ROLES = ["plant", "generator", "right_controller", "left_controller", "recorder", "identification", "cbc_driver",
+         "monitor", "operator"]
 
 
 def _openssl(*args):
@@ -121,7 +121,8 @@ def test_each_permissions_document_is_for_its_own_certificate_on_the_keystores_d
 
 # What each rig topic or service request may be written by: the least-privilege list.
 _SOLE_WRITERS = {
-    "rt/excitation/segments": {"/tail_rig/generator"},
+    "rt/excitation/segments": {"/tail_rig/generator", "/tail_rig/cbc_driver"},
+    "rt/cbc/points": {"/tail_rig/cbc_driver"},
     "rt/right_tail/command": {"/tail_rig/right_controller"},
     "rt/left_tail/command": {"/tail_rig/left_controller"},
     "rt/right_tail/strain": {"/tail_rig/plant"},
@@ -137,6 +138,7 @@ _SOLE_WRITERS = {
     "rq/identification/identifyRequest": {"/tail_rig/operator"},
     "rq/plant_simulator/set_parametersRequest": set(),
     "rq/excitation_generator/set_parametersRequest": set(),
+    "rq/cbc_driver/set_parametersRequest": set(),
 }
 
 

@@ -22,11 +22,11 @@ def _run(*args, env=None):
 def test_create_then_check_and_list_accept_the_new_keystore(tmp_path):
     code, out, err = _run("create", str(tmp_path / "ks"), "--domain-id", "12", "--days", "30")
     assert code == 0 and not err, err
-    assert out[0].startswith(f"created keystore {tmp_path / 'ks'}: 8 enclaves") and "valid 30 days" in out[0]
-    checked = f"keystore {tmp_path / 'ks'}: ok (8 enclaves checked; 9 signed documents verified with openssl)"
+    assert out[0].startswith(f"created keystore {tmp_path / 'ks'}: 9 enclaves") and "valid 30 days" in out[0]
+    checked = f"keystore {tmp_path / 'ks'}: ok (9 enclaves checked; 10 signed documents verified with openssl)"
     assert _run("check", str(tmp_path / "ks"))[:2] == (0, [checked])
     code, listing, _ = _run("list", str(tmp_path / "ks"))
-    assert code == 0 and "/tail_rig/right_controller" in listing and len(listing) == 8
+    assert code == 0 and "/tail_rig/right_controller" in listing and len(listing) == 9
     # Nothing is overwritten.
     code, _, err = _run("create", str(tmp_path / "ks"))
     assert code == 2 and len(err) == 1 and "exists and is not an empty directory" in err[0]
