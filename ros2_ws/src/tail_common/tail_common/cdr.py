@@ -30,8 +30,8 @@ import struct
 from .errors import TestbedError
 
 __all__ = ["CdrError", "joint_state_layout", "accel_stamped_layout", "JointStateEncoder", "AccelStampedEncoder",
-           "Vector3StampedEncoder", "HeaderEncoder", "encode_clock", "decode_joint_state", "decode_stamp",
-           "decode_header", "decode_clock", "decode_accel_z"]
+           "Vector3StampedEncoder", "HeaderEncoder", "encode_clock", "decode_joint_state", "decode_stamped_joint_state",
+           "decode_stamp", "decode_header", "decode_clock", "decode_accel_z"]
 
 _LE = b"\x00\x01\x00\x00"
 
@@ -115,6 +115,23 @@ def decode_joint_state(data: bytes) -> tuple[int, float | None, float | None]:
     position = struct.unpack_from(e + "d", data, fields["position"][0])[0] if "position" in fields else None
     effort = struct.unpack_from(e + "d", data, fields["effort"][0])[0] if "effort" in fields else None
     return sec * 1_000_000_000 + nanosec, position, effort
+
+
+def decode_stamped_joint_state(data: bytes) -> tuple[int, str, float | None, float | None]:
+    """``(stamp_ns, frame_id, position[0], effort[0])`` of a serialized JointState, in one pass.
+
+    What a rig node needs of a sample or a command: the stamp, the frame (which carries the
+    session, :mod:`tail_common.session`) and the value; the frame must be NUL-terminated
+    (:func:`decode_header`'s rule). None for an empty array.
+    """
+    e, fields, structure = joint_state_layout(data)
+    n = structure[0][1] - 16
+    if n < 1 or data[15 + n] != 0:
+        raise CdrError(f"JointState of {len(data)} bytes holds no NUL-terminated frame_id of {n} bytes")
+    sec, nanosec = struct.unpack_from(e + "iI", data, 4)
+    position = struct.unpack_from(e + "d", data, fields["position"][0])[0] if "position" in fields else None
+    effort = struct.unpack_from(e + "d", data, fields["effort"][0])[0] if "effort" in fields else None
+    return sec * 1_000_000_000 + nanosec, data[16:15 + n].decode("utf-8", errors="replace"), position, effort
 
 
 def decode_accel_z(data: bytes) -> tuple[int, float]:

@@ -48,6 +48,7 @@ def test_joint_states_rclpy_serialized_decode_to_their_first_elements(names, pos
         t_ns, p, e = cdr.decode_joint_state(data)
         assert t_ns == 987_654_321_000
         assert p == (position[0] if position else None) and e == (effort[0] if effort else None)
+        assert cdr.decode_stamped_joint_state(data) == (t_ns, frame, p, e)
 
 
 def test_nan_and_infinities_pass_through_unchanged():
@@ -60,12 +61,21 @@ def test_nan_and_infinities_pass_through_unchanged():
 def test_bytes_that_are_not_a_joint_state_raise_one_line_errors():
     good = serialize_message(_joint_state(1, ["right_tail"], [1.0], [], [2.0]))
     for bad in (b"", b"\x00\x01\x00\x00", good[:40], good[:-12], b"\x07" + good[1:]):
-        with pytest.raises(cdr.CdrError) as err:
-            cdr.decode_joint_state(bad)
-        assert "\n" not in str(err.value)
+        for decode in (cdr.decode_joint_state, cdr.decode_stamped_joint_state):
+            with pytest.raises(cdr.CdrError) as err:
+                decode(bad)
+            assert "\n" not in str(err.value)
     # A string length pointing past the end of the message.
+    for decode in (cdr.decode_joint_state, cdr.decode_stamped_joint_state):
+        with pytest.raises(cdr.CdrError):
+            decode(good[:12] + struct.pack("<I", 10_000) + good[16:])
+    # A frame id without its NUL (or of length 0) is not a rig sample's header.
+    unterminated = bytearray(good)
+    unterminated[15 + struct.unpack_from("<I", good, 12)[0]] = ord("x")
+    with pytest.raises(cdr.CdrError, match="NUL-terminated"):
+        cdr.decode_stamped_joint_state(bytes(unterminated))
     with pytest.raises(cdr.CdrError):
-        cdr.decode_joint_state(good[:12] + struct.pack("<I", 10_000) + good[16:])
+        cdr.decode_stamped_joint_state(good[:12] + struct.pack("<I", 0) + good[16:])
 
 
 def test_accel_vector_clock_and_header_bytes_are_what_rclpy_reads():

@@ -77,7 +77,7 @@ from std_msgs.msg import String
 from std_srvs.srv import SetBool
 
 from tail_common.actuator_limits import check_within_limits
-from tail_common.cdr import CdrError, JointStateEncoder, Vector3StampedEncoder, decode_header, decode_joint_state
+from tail_common.cdr import CdrError, JointStateEncoder, Vector3StampedEncoder, decode_stamped_joint_state
 from tail_common.config import flatten, to_mapping
 from tail_common.errors import ConfigError
 from tail_common.parameters import TAILS, load_plant_parameters
@@ -313,8 +313,7 @@ class TailControllerNode(Node):
 
     def _on_strain(self, data: bytes) -> None:
         try:
-            stamp_ns, frame_id = decode_header(data)
-            _, strain, _ = decode_joint_state(data)
+            stamp_ns, frame_id, strain, _ = decode_stamped_joint_state(data)
         except CdrError:
             self.counters["bad_samples"] += 1  # (not a JointState of the rig's layout)
             return

@@ -72,7 +72,7 @@ from tail_common.cdr import (
     CdrError,
     JointStateEncoder,
     decode_header,
-    decode_joint_state,
+    decode_stamped_joint_state,
     encode_clock,
 )
 from tail_common.errors import ConfigError, EscapeFault
@@ -281,8 +281,7 @@ class PlantSimulatorNode(Node):
 
     def _on_command(self, tail: str, data: bytes) -> None:
         try:
-            stamp, frame_id = decode_header(data)
-            _, _, voltage = decode_joint_state(data)
+            stamp, frame_id, _, voltage = decode_stamped_joint_state(data)
         except CdrError:
             self.counters["bad_commands"] += 1  # (not a JointState of the rig's layout)
             return
