@@ -61,6 +61,7 @@ from cryptography import x509
 from cryptography.exceptions import InvalidSignature
 
 from .errors import ConfigError
+from .ros_arguments import ros_argument_values
 
 __all__ = ["KeystoreError", "ENCLAVE_FILES", "enclave_dir", "check_keystore", "keystore_enclaves", "SecuritySupport",
            "security_support", "loaded_library_path", "check_process_security", "FASTRTPS_NO_SECURITY_MESSAGE",
@@ -213,16 +214,8 @@ def security_support() -> SecuritySupport:
 
 def _enclave_argument(argv) -> str | None:
     """The ``--enclave`` (or ``-e``) of the ``--ros-args`` in ``argv``, None if none is given."""
-    argv = list(argv or [])
-    in_ros = False
-    for i, arg in enumerate(argv):
-        if arg == "--ros-args":
-            in_ros = True
-        elif arg == "--":
-            in_ros = False
-        elif in_ros and arg in ("--enclave", "-e") and i + 1 < len(argv):
-            return argv[i + 1]
-    return None
+    given = [value for _, value in ros_argument_values(argv, ("--enclave", "-e")) if value is not None]
+    return given[0] if given else None
 
 
 def check_process_security(argv, env=None, now: datetime.datetime | None = None) -> str | None:

@@ -128,25 +128,18 @@ def check_parameter_files(argv) -> None:
 
     from ..errors import ConfigError
     from ..files import load_yaml_file
+    from ..ros_arguments import ros_argument_values
 
-    argv = list(argv or [])
-    in_ros = False
-    for i, arg in enumerate(argv):
-        if arg == "--ros-args":
-            in_ros = True
-        elif arg == "--":
-            in_ros = False
-        elif in_ros and arg == "--params-file":
-            if i + 1 >= len(argv):
-                raise ConfigError("--params-file needs a file name")
-            path = argv[i + 1]
-            doc = load_yaml_file(path, "parameter file")
-            if not isinstance(doc, Mapping) or not doc:
-                raise ConfigError(f"parameter file {path} must map node names to ros__parameters")
-            for node_name, body in doc.items():
-                if not isinstance(body, Mapping) or not isinstance(body.get("ros__parameters"), Mapping):
-                    raise ConfigError(f"parameter file {path}: {node_name!r} must hold a ros__parameters mapping")
-                _check_parameter_values(body["ros__parameters"], path, "")
+    for _, path in ros_argument_values(argv, ("--params-file",)):
+        if path is None:
+            raise ConfigError("--params-file needs a file name")
+        doc = load_yaml_file(path, "parameter file")
+        if not isinstance(doc, Mapping) or not doc:
+            raise ConfigError(f"parameter file {path} must map node names to ros__parameters")
+        for node_name, body in doc.items():
+            if not isinstance(body, Mapping) or not isinstance(body.get("ros__parameters"), Mapping):
+                raise ConfigError(f"parameter file {path}: {node_name!r} must hold a ros__parameters mapping")
+            _check_parameter_values(body["ros__parameters"], path, "")
 
 
 def _check_parameter_values(mapping, path: str, prefix: str) -> None:
