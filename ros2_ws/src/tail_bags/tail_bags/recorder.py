@@ -6,9 +6,9 @@
   all file work, so the recorder never blocks the executor it shares with
   the control loop (in-process) and never makes a publisher wait (its
   subscriptions are KEEP_LAST with a large depth, see :mod:`.bag_qos`).
-* Topics: ``topics`` (default: every rig topic of :func:`rig_topics` plus
-  ``/parameter_events``), or every discovered topic with ``all_topics``. Rig
-  topics are subscribed at once with the QoS the rig publishes them with, so
+* Topics: ``topics`` (default: every rig topic of :func:`rig_topics`, the
+  audit log ``/rig/audit`` -- who changed what -- and ``/parameter_events``),
+  or every discovered topic with ``all_topics``. Rig topics are subscribed at once with the QoS the rig publishes them with, so
   nothing is missed however late their publishers appear; other topics when
   discovery finds them (every ``discovery_period_s``). A topic is registered
   in the bag -- type, RIHS01 type hash and the offered QoS profiles of its
@@ -76,11 +76,12 @@ from tail_common.json_documents import decode_document
 from tail_common.parameters import TAILS
 from tail_common.ros.description import subscribe_rig_description
 from tail_common.ros.node_main import freeze_startup_objects, make_executor
-from tail_common.ros.parameter_guard import guard_parameters
+from tail_common.ros.parameter_guard import AUDIT_QOS, guard_parameters
 from tail_common.ros.parameters import config_from_node, declare_config, refuse_undeclared_overrides
 from tail_common.ros.transport import apply_rig_transport
 from tail_common.ros.qos import LATCHED_QOS, LOCKSTEP_QOS
 from tail_common.topics import (
+    AUDIT_TOPIC,
     BASE_ACCEL_TOPIC,
     CBC_POINTS_TOPIC,
     CLOCK_TOPIC,
@@ -123,6 +124,7 @@ def rig_topics() -> dict[str, tuple[str, QoSProfile]]:
     topics[PROGRESS_TOPIC] = ("std_msgs/msg/String", LATCHED_QOS)
     topics[DIAGNOSTICS_TOPIC] = ("diagnostic_msgs/msg/DiagnosticArray", QoSProfile(depth=10))
     topics[CBC_POINTS_TOPIC] = ("std_msgs/msg/String", LATCHED_QOS)
+    topics[AUDIT_TOPIC] = ("std_msgs/msg/String", AUDIT_QOS)
     topics["/parameter_events"] = ("rcl_interfaces/msg/ParameterEvent", qos_profile_parameter_events)
     return topics
 

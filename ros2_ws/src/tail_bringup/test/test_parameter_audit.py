@@ -8,8 +8,11 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
+from tail_bags.reader import json_documents
+from tail_bags.recorder import BagRecorderNode
 from tail_common.access_policy import RUN_TIME_WRITABLE, is_writable
 from tail_common.ros.node_main import make_executor
+from tail_common.topics import AUDIT_SCHEMA, AUDIT_TOPIC
 from tail_controllers.controller_node import TailControllerNode
 from tail_plant_sim.plant_node import PlantSimulatorNode
 
@@ -88,3 +91,24 @@ def test_the_plant_has_no_run_time_writable_parameter(graph):
     assert "plant_simulator" not in RUN_TIME_WRITABLE and not is_writable("plant_simulator", "use_sim_time")
     _spin_until(executor, lambda: plant.parameter_audit.entries)
     assert plant.parameter_audit.entries[-1].startswith("set_parameters from /rig_operator: rig.sample_rate_hz = ")
+
+
+def test_the_bag_holds_who_changed_what_and_when(graph, tmp_path):
+    context, executor, add = graph
+    controller = add(TailControllerNode(context=context, namespace="/right_tail"))
+    recorder = add(BagRecorderNode(context=context,
+                                   parameter_overrides=[Parameter("output", value=str(tmp_path / "b"))]))
+    operator = add(Node("rig_operator", context=context, namespace="/lab"))
+    publisher = controller.parameter_audit._publisher
+    _spin_until(executor, lambda: publisher.get_subscription_count() >= 1)  # (the recorder records the audit log)
+    _set(executor, AsyncParameterClient(operator, "/right_tail/tail_controller"),
+         [Parameter("law", value="cubic_velocity"), Parameter("rig.sample_rate_hz", value=1.0)])
+    _spin_until(executor, lambda: recorder._counts.get(AUDIT_TOPIC, 0) >= 1)
+    before_ns = controller.get_clock().now().nanoseconds
+    recorder.close()
+    [entry] = [e for e in json_documents(tmp_path / "b", AUDIT_TOPIC, AUDIT_SCHEMA)
+               if e["node"] == "/right_tail/tail_controller"]
+    assert entry["caller"] == "/lab/rig_operator" and entry["service"] == "/right_tail/tail_controller/set_parameters"
+    assert entry["request"] == "law = 'cubic_velocity', rig.sample_rate_hz = 1.0"
+    assert entry["response"].startswith("law -> set; rig.sample_rate_hz -> refused (")
+    assert entry["line"] == controller.parameter_audit.entries[-1] and 0 < entry["t_ns"] <= before_ns

@@ -42,8 +42,8 @@ the identification. Choices the issue leaves open, named here:
   commands, which on a secured rig only the plant and the controllers may do;
   replays run on a domain of their own (or with security off);
 * everybody may read the public facts (``/rig/description``, ``/clock``,
-  ``/excitation/segments``) and publish ``/diagnostics``, ``/rosout`` and
-  ``/parameter_events``; reading a node's parameters (``get_parameters``,
+  ``/excitation/segments``) and publish ``/diagnostics``, ``/rosout``,
+  ``/parameter_events`` and the audit log ``/rig/audit``; reading a node's parameters (``get_parameters``,
   ``list_parameters``, ``describe_parameters``, ``get_parameter_types``) is
   allowed to the recorder (the bag's metadata), the monitor and the operator;
 * every node serves its own parameter services and type description, and
@@ -64,7 +64,7 @@ import dataclasses
 import fnmatch
 
 from .parameters import TAILS
-from .topics import (BASE_ACCEL_TOPIC, CBC_POINTS_TOPIC, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, IDENTIFICATION_RESULT_TOPIC,
+from .topics import (AUDIT_TOPIC, BASE_ACCEL_TOPIC, CBC_POINTS_TOPIC, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, IDENTIFICATION_RESULT_TOPIC,
                      IDENTIFY_SERVICE, PROGRAM_TOPIC, PROGRESS_TOPIC, RIG_DESCRIPTION_TOPIC, SEGMENTS_TOPIC,
                      command_topic, enable_service, power_topic, strain_topic)
 
@@ -139,7 +139,7 @@ class Enclave:
 TOOL_NODES = ("/experiment_monitor", "/sample_collector", "/_ros2cli_*")
 #: What every participant of the rig does whatever its role.
 _PUBLIC_READ = (RIG_DESCRIPTION_TOPIC, CLOCK_TOPIC, SEGMENTS_TOPIC)
-_PLUMBING_PUBLISH = (ROSOUT_TOPIC, PARAMETER_EVENTS_TOPIC, DIAGNOSTICS_TOPIC)
+_PLUMBING_PUBLISH = (ROSOUT_TOPIC, PARAMETER_EVENTS_TOPIC, DIAGNOSTICS_TOPIC, AUDIT_TOPIC)
 _EVERY_TOPIC = "/*"
 _READ_EVERY_NODE = tuple(f"/*/{s}" for s in READ_PARAMETER_SERVICES)
 

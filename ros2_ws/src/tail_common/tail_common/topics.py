@@ -60,6 +60,8 @@ __all__ = [
     "IDENTIFY_SERVICE",
     "CBC_POINTS_TOPIC",
     "CBC_POINT_SCHEMA",
+    "AUDIT_TOPIC",
+    "AUDIT_SCHEMA",
 ]
 
 BASE_ACCEL_TOPIC = "/base/accel"
@@ -86,6 +88,12 @@ IDENTIFY_SERVICE = "/identification/identify"
 CBC_POINTS_TOPIC = "/cbc/points"
 #: Schema of a point document (tail_controllers.cbc_driver.CBCPoint.to_document).
 CBC_POINT_SCHEMA = "tail_cbc_point/1"
+#: The audit log (JSON in std_msgs/String, reliable): one message per answered request to a node's audited
+#: services (set_parameters, enable, stop), with the caller's node name (tail_common.ros.parameter_guard).
+AUDIT_TOPIC = "/rig/audit"
+#: Schema of an audit entry: ``t_ns`` (the node's clock: rig time under sim time), ``node``, ``service``,
+#: ``caller``, ``request``, ``response`` (one-line summaries), ``line`` (the logged line).
+AUDIT_SCHEMA = "tail_audit/1"
 
 
 def tail_namespace(tail: str) -> str:

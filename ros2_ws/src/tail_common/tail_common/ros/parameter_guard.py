@@ -20,6 +20,11 @@
   caller, what was asked and what was answered, e.g. ``set_parameters from
   /_ros2cli_4242: law = 'ppf' -> set; safety.voltage_limit_v = 1000.0 ->
   refused (parameter safety.voltage_limit_v cannot be set because it is read-only)``.
+  The same entry goes out on :data:`~tail_common.topics.AUDIT_TOPIC` as a JSON
+  document (:data:`~tail_common.topics.AUDIT_SCHEMA`: time on the node's
+  clock, node, service, caller, request, answer), which the recorder records
+  by default: the bag holds who changed what and when, beside
+  ``/parameter_events`` (what changed, without the caller).
 
   The caller is found by the client's id in the event (for Fast DDS the GUID
   of the client's reply reader) among the endpoints of the service's request
@@ -42,14 +47,19 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.service_introspection import ServiceIntrospectionState
 from service_msgs.msg import ServiceEventInfo
+from std_msgs.msg import String
 
 from ..access_policy import is_writable, service_event_topic, writable_parameters
+from ..json_documents import encode_document
+from ..topics import AUDIT_SCHEMA, AUDIT_TOPIC
 
-__all__ = ["guard_parameters", "ParameterAudit", "describe_request", "describe_response"]
+__all__ = ["guard_parameters", "ParameterAudit", "describe_request", "describe_response", "AUDIT_QOS"]
 
 #: Requests kept while their answer is awaited (a flood of unanswered requests cannot grow the node).
 MAX_PENDING = 64
 _EVENT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+#: QoS of the audit topic (its owner: the recorder subscribes with it).
+AUDIT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def _value_text(value) -> str:
@@ -100,6 +110,7 @@ class ParameterAudit:
         self.entries: list[str] = []
         self._pending: collections.OrderedDict = collections.OrderedDict()
         self._subscriptions = []
+        self._publisher = node.create_publisher(String, AUDIT_TOPIC, AUDIT_QOS)
         for service in services:
             self.audit(service)
 
@@ -139,6 +150,9 @@ class ParameterAudit:
             self.entries.append(line)
             del self.entries[:-MAX_PENDING]
             self.node.get_logger().info(line)
+            self._publisher.publish(String(data=encode_document(AUDIT_SCHEMA, {
+                "t_ns": self.node.get_clock().now().nanoseconds, "node": self.node.get_fully_qualified_name(),
+                "service": service, "caller": caller, "request": asked, "response": answered, "line": line})))
 
 
 def _fqn(info) -> str:
