@@ -8,12 +8,12 @@
   subscriptions are KEEP_LAST with a large depth, see :mod:`.bag_qos`).
 * Topics: ``topics`` (default: every rig topic of :func:`rig_topics`, the
   audit log ``/rig/audit`` -- who changed what -- and ``/parameter_events``),
-  or every discovered topic with ``all_topics``. Rig topics are subscribed
-  at once with the QoS the rig publishes them with, so nothing is missed however late their publishers appear; other topics when
-  discovery finds them (every ``discovery_period_s``). A topic is registered
-  in the bag -- type, RIHS01 type hash and the offered QoS profiles of its
-  publishers, as the graph reports them -- when its publishers are first
-  seen, and keeps that record.
+  or every discovered topic with ``all_topics``. Rig topics are subscribed at
+  once with the QoS the rig publishes them with, so nothing is missed however
+  late their publishers appear; other topics when discovery finds them (every
+  ``discovery_period_s``). A topic is registered in the bag -- type, RIHS01
+  type hash and the offered QoS profiles of its publishers, as the graph
+  reports them -- when its publishers are first seen, and keeps that record.
 * Metadata (:mod:`.bag_metadata`): the parameters of every node matching
   ``metadata_nodes`` are read through their ``list_parameters`` /
   ``get_parameters`` services as the nodes appear (in-process callers can
