@@ -18,7 +18,8 @@ SRC = repository_root() / "ros2_ws" / "src"
 PACKAGES = sorted(p.name for p in SRC.iterdir() if (p / "package.xml").is_file())
 #: The packages a rig bridge runs beside, instead of the simulator: they must never import it.
 SIMULATOR = "tail_plant_sim"
-WITHOUT_SIMULATOR = ("tail_common", "tail_controllers", "tail_bags", "tail_identification", "tail_excitation")
+WITHOUT_SIMULATOR = ("tail_common", "tail_controllers", "tail_bags", "tail_identification", "tail_excitation",
+                     "tail_rig_bridge")
 
 
 def _modules() -> dict[str, pathlib.Path]:
@@ -98,6 +99,15 @@ def test_the_controllers_and_the_bags_import_only_the_contract():
     for module in MODULES:
         if module.split(".")[0] in ("tail_controllers", "tail_bags"):
             others = {m.split(".")[0] for m in _reachable(module)} - {module.split(".")[0], "tail_common"}
+            assert not others, f"{module} reaches {sorted(others)}"
+
+
+def test_the_rig_bridge_imports_only_the_contract_and_the_model():
+    # Like the plant it replaces: the contract, and tail_model for the emulated target's simulated tails.
+    assert any(m.split(".")[0] == "tail_rig_bridge" for m in MODULES)
+    for module in MODULES:
+        if module.split(".")[0] == "tail_rig_bridge":
+            others = {m.split(".")[0] for m in _reachable(module)} - {"tail_rig_bridge", "tail_common", "tail_model"}
             assert not others, f"{module} reaches {sorted(others)}"
 
 

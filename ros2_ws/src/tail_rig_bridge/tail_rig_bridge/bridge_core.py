@@ -1,0 +1,350 @@
+"""The rig bridge's logic, ROS-free: samples in order, commands to the sample they answer, and the safety.
+
+:class:`BridgeCore` sits between the target (datagrams, :mod:`.protocol`) and the graph (the node,
+:mod:`.bridge_node`, publishes what it returns and hands it the controllers' commands). Every decision
+takes its time from explicit arguments (a wall clock in seconds for supervision, wall nanoseconds for
+the latency account), so tests drive it without a clock of their own.
+
+**Time** is the target's sample counter: sample k of the graph is counter + offset, the offset fixed when
+the target connects (0 for a fresh target: the first sample is t = 0) and chosen at a reconnection so that
+the graph's time continues after the newest sample published -- a target that restarts from counter 0
+never makes time run backwards. Stamps are ``k x period`` (exact integer ns).
+
+**Order**: a sample is published at most once and only if it is newer than every sample published; a
+duplicate, or one that arrives after a newer one (reordered), is dropped and counted; a gap is counted as
+lost samples (``lost_samples``; the newest gap on ``/diagnostics``). The published stream therefore has
+holes where the network lost samples, never repeats or inversions.
+
+**Commands** are forwarded only for the newest published sample, named by its counter: a controller's
+answer to an older sample is late (counted in the latency account, never sent: the target would refuse it
+anyway); each tail's value passes the hardware limits of the calibration
+(:class:`tail_common.actuator_limits.ActuatorLimiter`, amplitude and slew per sample) exactly once per
+sample -- a repeated answer is sent again unchanged.
+
+**Safety**, independent of the controllers:
+
+* outputs are 0 V until :meth:`BridgeCore.arm`; the bridge then forwards the controllers' commands;
+  while disarmed every sample is answered with 0 V and the ARMED bit clear;
+* :meth:`BridgeCore.estop` (and a disarm request) ramps both tails to 0 V at the hardware slew limit,
+  then disarms; re-arming is explicit;
+* a tail whose controller has not answered for ``watchdog_samples`` samples is driven to 0 V by the
+  bridge (ramped by the same limiter) until its controller answers again;
+* no sample from the target for ``target_timeout_s`` (measured by a
+  :class:`tail_common.supervision.SilenceTimer`: a stall of the bridge itself is not the target's silence)
+  disarms, reports an error, and needs an explicit re-arm once the target is back;
+* every such event is queued in :attr:`BridgeCore.events` (level, one line) for the log and ``/diagnostics``.
+
+**Real time**: :class:`tail_common.realtime.LoopAccount` per awaited tail: a sample is "published" when
+its datagram came off the wire, "answered" when the tail's command went on the wire; a sample's deadline
+is the arrival of the next one (the target needs the command before it sends it). The target's own
+verdict (the LATE_COMMAND status bit) is counted too (``target_late_samples``).
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+from typing import Callable
+
+from tail_common.actuator_limits import ActuatorLimiter
+from tail_common.config import param, validate
+from tail_common.parameters import TAILS
+from tail_common.realtime import LoopAccount
+from tail_common.segments import decode as decode_segment
+from tail_common.segments import encode as encode_segment_json
+from tail_common.segments import shifted
+from tail_common.supervision import SilenceTimer
+
+from . import protocol
+from .calibration import RigCalibration
+
+__all__ = ["BridgeSettings", "BridgeSample", "BridgeCore", "WAIT_CHOICES"]
+
+WAIT_CHOICES = ("both", "right", "left", "none")
+
+
+@dataclasses.dataclass(frozen=True)
+class BridgeSettings:
+    """How the bridge talks to the target and supervises it."""
+
+    target_host: str = param("127.0.0.1", description="the target's address")
+    target_port: int = param(25000, description="the target's UDP port", ge=1, le=65535)
+    local_port: int = param(0, description="the bridge's own UDP port; 0 = any free one", ge=0, le=65535)
+    target_timeout_s: float = param(0.5, description="no sample for this long: the target is lost (disarm)",
+                                    unit="s", gt=0.0)
+    watchdog_samples: int = param(200, description="a tail whose controller has not answered for this many "
+                                  "samples is driven to 0 V", ge=1)
+    hello_period_s: float = param(0.2, description="while not connected, say HELLO this often", unit="s", gt=0.0)
+    segment_repeats: int = param(3, description="send every excitation segment this many times (UDP loss)",
+                                 ge=1, le=10)
+    wait_for_controllers: str = param("both", description="tails whose commands the real-time account expects",
+                                      choices=WAIT_CHOICES)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    @property
+    def awaited_tails(self) -> tuple[str, ...]:
+        """Tails whose controller answers are expected every sample."""
+        return {"both": TAILS, "none": ()}.get(self.wait_for_controllers, (self.wait_for_controllers,))
+
+
+@dataclasses.dataclass(frozen=True)
+class BridgeSample:
+    """A sample to publish, in engineering units: strain (ue), force (ue/s^2), base acceleration (m/s^2)."""
+
+    k: int
+    t_ns: int
+    strain_ue: tuple[float, float]
+    excitation_force_ue_per_s2: tuple[float, float]
+    base_accel_m_s2: float
+    status: int
+
+
+class BridgeCore:
+    """The bridge between target datagrams and the graph (module docstring)."""
+
+    def __init__(self, calibration: RigCalibration, settings: BridgeSettings, session_id: str,
+                 send: Callable[[bytes], None], clock: Callable[[], float]):
+        self.calibration = calibration
+        self.settings = settings
+        self.session_id = session_id
+        self.session = protocol.session_hash(session_id)
+        self.period_ns = calibration.sample_period_ns
+        self._send = send
+        self._clock = clock
+        self.limiter = ActuatorLimiter(calibration.max_pzt_voltage_v, calibration.max_pzt_slew_v_per_s,
+                                       self.period_ns * 1e-9, len(TAILS))
+        self.account = LoopAccount(settings.awaited_tails, self.period_ns)
+        self.silence = SilenceTimer(clock=clock)
+        self.events: collections.deque[tuple[str, str]] = collections.deque(maxlen=1000)
+        self.connected = False
+        self.offset: int | None = None
+        self.last_k = -1  # newest sample published
+        self.armed = False
+        self.estopping = False
+        self.error: str | None = None
+        self._answered_k = [-1 << 62, -1 << 62]  # newest sample each tail's controller answered
+        self._sent: dict[int, tuple[int, bytes]] = {}  # tail index -> (k, datagram) of its newest command
+        self._watchdog = [False, False]
+        self._segments: list = []
+        self._last_hello = -1e300
+        self.last_gap: tuple[int, int] | None = None
+        self.counters = collections.Counter({
+            "samples": 0, "lost_samples": 0, "duplicate_samples": 0, "reordered_samples": 0,
+            "target_late_samples": 0, "target_overrange_samples": 0, "target_clipped_samples": 0,
+            "late_answers": 0, "future_commands": 0, "repeated_commands": 0, "commands_while_disarmed": 0,
+            "commands_sent": 0, "watchdog_right": 0, "watchdog_left": 0, "target_losses": 0, "estops": 0,
+            "arms": 0, "hellos": 0, "segments_sent": 0, "oversize_segments": 0,
+            **{f"refused_{r}": 0 for r in protocol.REASONS}, "refused_kind_from_target": 0,
+        })
+
+    def _event(self, level: str, text: str) -> None:
+        self.events.append((level, text))
+
+    # -- the target ---------------------------------------------------------------------------
+    def poll(self) -> None:
+        """Periodic supervision (the node's timer, every few tens of ms): HELLO, target loss."""
+        now = self._clock()
+        if not self.connected:
+            if now - self._last_hello >= self.settings.hello_period_s:
+                self._last_hello = now
+                self._send(protocol.encode_hello(self.session))
+                self.counters["hellos"] += 1
+            return
+        silent = self.silence.elapsed(now)
+        if silent >= self.settings.target_timeout_s:
+            self.connected = False
+            self.offset = None
+            self.counters["target_losses"] += 1
+            was_armed = self.armed
+            self._disarm()
+            self.error = (f"target lost: no sample for {silent:.3f} s (target_timeout_s = "
+                          f"{self.settings.target_timeout_s:g}) after sample {self.last_k}"
+                          + ("; outputs disarmed, re-arm once it is back" if was_armed else ""))
+            self._event("error", self.error)
+
+    def on_datagram(self, data: bytes, wall_ns: int) -> BridgeSample | None:
+        """A datagram from the target: the sample to publish, or None (refused, old, repeated)."""
+        try:
+            d = protocol.decode(data, self.session)
+        except protocol.ProtocolError as err:
+            self.counters[f"refused_{err.reason}"] += 1
+            if self.counters[f"refused_{err.reason}"] == 1:
+                self._event("warn", f"refused a datagram from the target: {err}")
+            return None
+        if d.kind != protocol.SAMPLE:
+            self.counters["refused_kind_from_target"] += 1
+            return None
+        if not self.connected:
+            self.offset = self.last_k + 1 - d.counter
+            self.connected = True
+            self.silence.restart()
+            self._event("info", f"target connected at its sample {d.counter} (graph sample {self.last_k + 1})"
+                        + ("; outputs stay disarmed until re-armed" if self.error else ""))
+            for segment in self._segments:
+                self._forward(segment)
+        k = d.counter + self.offset
+        if k <= self.last_k:
+            self.counters["duplicate_samples" if k == self.last_k else "reordered_samples"] += 1
+            return None
+        self.silence.restart()
+        if k > self.last_k + 1 and self.last_k >= 0:
+            self.counters["lost_samples"] += k - self.last_k - 1
+            self.last_gap = (self.last_k + 1, k - 1)
+        if self.last_k >= 0:
+            self.account.close(self.last_k)
+        self.last_k = k
+        self.counters["samples"] += 1
+        for bit, name in ((protocol.LATE_COMMAND, "target_late_samples"),
+                          (protocol.OVERRANGE, "target_overrange_samples"),
+                          (protocol.OUTPUT_CLIPPED, "target_clipped_samples")):
+            if d.status & bit:
+                self.counters[name] += 1
+        self.account.published(k, wall_ns)
+        self._supervise(k, wall_ns)
+        cal = self.calibration
+        v = d.values
+        return BridgeSample(k, k * self.period_ns, (cal.strain_ue(v[0]), cal.strain_ue(v[1])),
+                            (cal.force_ue_per_s2(v[3]), cal.force_ue_per_s2(v[4])), cal.base_accel_m_s2(v[2]),
+                            d.status)
+
+    # -- safety at each sample ----------------------------------------------------------------
+    def _supervise(self, k: int, wall_ns: int) -> None:
+        """The bridge's own answers for sample ``k``: disarmed, e-stop ramp, watchdog."""
+        if not self.armed:
+            self._send_command(k, (0, 1), (0.0, 0.0), armed=False, wall_ns=wall_ns)
+            return
+        own = []
+        for i, tail in enumerate(TAILS):
+            if self.estopping:
+                own.append(i)
+            elif k - self._answered_k[i] > self.settings.watchdog_samples:
+                if not self._watchdog[i]:
+                    self._watchdog[i] = True
+                    self.counters[f"watchdog_{tail}"] += 1
+                    self._event("warn", f"no command from the {tail} controller for {self.settings.watchdog_samples} "
+                                f"samples: ramping its tail to 0 V")
+                own.append(i)
+        if own:
+            values = [0.0, 0.0]
+            for i in own:
+                values[i] = self.limiter.apply(i, 0.0)
+            self._send_command(k, tuple(own), tuple(values), armed=True, wall_ns=wall_ns)
+        if self.estopping and self.limiter.voltage_v == [0.0, 0.0]:
+            self.estopping = False
+            self._disarm()
+            self._event("warn", f"e-stop complete at sample {k}: outputs at 0 V, disarmed; re-arm to continue")
+
+    def _send_command(self, k: int, tails: tuple[int, ...], pzt_v: tuple[float, float], armed: bool,
+                      wall_ns: int) -> None:
+        status = protocol.ARMED if armed else 0
+        for i in tails:
+            status |= protocol.VALID_BITS[i]
+        data = protocol.encode_command(self.session, k - self.offset, status,
+                                       tuple(self.calibration.dac_v(v) for v in pzt_v))
+        self._send(data)
+        self.counters["commands_sent"] += 1
+        for i in tails:
+            self._sent[i] = (k, data)
+            if TAILS[i] in self.account.channels:
+                self.account.answered(TAILS[i], k, wall_ns)
+
+    def on_command(self, tail: str, stamp_ns: int, voltage_v: float, wall_ns: int) -> None:
+        """A controller's command for the sample stamped ``stamp_ns`` (the node decoded it)."""
+        i = TAILS.index(tail)
+        k, rest = divmod(stamp_ns, self.period_ns)
+        if rest or k > self.last_k:
+            self.counters["future_commands"] += 1
+            return
+        if k < self.last_k:
+            self.counters["late_answers"] += 1
+            self.account.answered(tail, k, wall_ns)  # (counted in the histogram's tail, never sent)
+            return
+        self._answered_k[i] = k
+        if self._watchdog[i]:
+            self._watchdog[i] = False
+            self._event("info", f"the {tail} controller answers again at sample {k}")
+        if not self.armed:
+            self.counters["commands_while_disarmed"] += 1
+            return
+        sent = self._sent.get(i)
+        if sent is not None and sent[0] == k:
+            self.counters["repeated_commands"] += 1
+            return
+        if self.estopping or not self.connected:
+            return
+        values = [0.0, 0.0]
+        values[i] = self.limiter.apply(i, voltage_v)
+        self._send_command(k, (i,), tuple(values), armed=True, wall_ns=wall_ns)
+
+    # -- the operator ---------------------------------------------------------------------------
+    def arm(self) -> tuple[bool, str]:
+        """Enable the outputs; refused (False, why) without a target or during an e-stop ramp."""
+        if not self.connected:
+            return False, "no target connected: cannot arm (is the target running and reachable?)"
+        if self.estopping:
+            return False, "an e-stop is ramping the outputs to 0 V: arm again once it has completed"
+        if self.armed:
+            return True, "already armed"
+        self.armed = True
+        self.error = None
+        self.counters["arms"] += 1
+        self._event("info", f"armed at sample {self.last_k}")
+        return True, "armed"
+
+    def estop(self, why: str) -> tuple[bool, str]:
+        """Ramp both tails to 0 V at the hardware slew limit, then disarm."""
+        if not self.armed:
+            return True, "not armed: outputs are at 0 V"
+        if not self.estopping:
+            self.estopping = True
+            self.counters["estops"] += 1
+            self._event("warn", f"e-stop ({why}) at sample {self.last_k}: ramping both tails to 0 V")
+        return True, "ramping to 0 V, then disarming"
+
+    def _disarm(self) -> None:
+        self.armed = False
+        self.estopping = False
+        # A disarmed target drives 0 V (protocol): the limiter starts from there when re-armed.
+        self.limiter.voltage_v = [0.0, 0.0]
+
+    # -- excitation -----------------------------------------------------------------------------
+    def forward_segment(self, text: str) -> None:
+        """An excitation segment (JSON) for the target: kept (a reconnecting target gets it again) and sent."""
+        segment = decode_segment(text)
+        self._segments.append(segment)
+        if self.connected:
+            self._forward(segment)
+
+    def _forward(self, segment) -> None:
+        # The target counts in its own samples: graph time t = (counter + offset) x period.
+        local = shifted(segment, -self.offset * self.period_ns) if self.offset else segment
+        try:
+            data = protocol.encode_segment(self.session, segment.index, encode_segment_json(local))
+        except ValueError as err:
+            self.counters["oversize_segments"] += 1
+            self._event("error", str(err))
+            return
+        for _ in range(self.settings.segment_repeats):
+            self._send(data)
+        self.counters["segments_sent"] += 1
+
+    # -- reporting ------------------------------------------------------------------------------
+    def summary(self) -> dict:
+        """State, counters, limiter counts and the real-time account, as plain values for /diagnostics."""
+        return {
+            "connected": str(self.connected).lower(),
+            "armed": str(self.armed).lower(),
+            "estopping": str(self.estopping).lower(),
+            "error": self.error or "",
+            "sample": self.last_k,
+            "last_gap": "" if self.last_gap is None else f"{self.last_gap[0]}-{self.last_gap[1]}",
+            "applied_voltage_right_v": self.limiter.voltage_v[0],
+            "applied_voltage_left_v": self.limiter.voltage_v[1],
+            "session_id": self.session_id,
+            "calibration": self.calibration.to_json(),
+            **self.limiter.counts(TAILS),
+            **dict(self.counters),
+            **self.account.summary(),
+        }

@@ -1,0 +1,117 @@
+"""A bridge core and an emulated target wired over UDP on 127.0.0.1, stepped on an explicit clock (for tests).
+
+Nothing here waits on the wall clock for a decision: time is :attr:`Loop.now_ns`, advanced one sample
+period per :meth:`Loop.step`; the only waits are for datagrams known to be on their way over loopback
+(bounded, so that a lost one fails the test instead of hanging it).
+"""
+
+from __future__ import annotations
+
+import select
+import socket
+from typing import Callable
+
+from tail_common.parameters import load_plant_parameters
+
+from .bridge_core import BridgeCore, BridgeSample, BridgeSettings
+from .calibration import RigCalibration, load_calibration
+from .emulated_target import EmulatedTarget, TargetConfig
+
+__all__ = ["Loop"]
+
+#: Longest wait for a datagram known to be on its way over loopback (a bound, not a timing assumption).
+DELIVERY_BOUND_S = 5.0
+
+
+def _udp() -> socket.socket:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.setblocking(False)
+    return sock
+
+
+class Loop:
+    """Bridge core + emulated target + a stand-in for the controllers (``answer(sample) -> {tail: volts}``)."""
+
+    def __init__(self, calibration: RigCalibration | None = None, target_config: TargetConfig = TargetConfig(),
+                 settings: BridgeSettings = BridgeSettings(), session_id: str = "stest",
+                 answer: Callable[[BridgeSample], dict] | None = None, start_ns: int = 10**12):
+        self.calibration = calibration or load_calibration()
+        self.now_ns = start_ns
+        self.target_sock, self.bridge_sock = _udp(), _udp()
+        self.target = EmulatedTarget(self.target_sock, self.calibration, load_plant_parameters(), target_config,
+                                     record_wire=True)
+        self.target_config = target_config
+        self.target_alive = True
+        self.sent = 0
+        address = self.target_sock.getsockname()
+
+        def send(data: bytes) -> None:
+            self.bridge_sock.sendto(data, address)
+            self.sent += 1
+
+        self.bridge = BridgeCore(self.calibration, settings, session_id, send, clock=lambda: self.now_ns * 1e-9)
+        self.answer = answer
+        self.received = 0
+        self.published: list[BridgeSample] = []
+
+    def close(self) -> None:
+        """Close both sockets."""
+        self.target_sock.close()
+        self.bridge_sock.close()
+
+    def _wait(self, sock: socket.socket, done: Callable[[], bool], take: Callable[[], None]) -> None:
+        while True:
+            take()
+            if done():
+                return
+            if not select.select([sock], [], [], DELIVERY_BOUND_S)[0]:
+                raise AssertionError("a datagram sent over loopback did not arrive")
+
+    def _bridge_takes(self) -> None:
+        while True:
+            try:
+                data = self.bridge_sock.recv(70000)
+            except BlockingIOError:
+                return
+            self.received += 1
+            sample = self.bridge.on_datagram(data, self.now_ns)
+            if sample is not None:
+                self.published.append(sample)
+                if self.answer is not None:
+                    for tail, volts in self.answer(sample).items():
+                        self.bridge.on_command(tail, sample.t_ns, volts, self.now_ns)
+
+    def step(self, n: int = 1) -> None:
+        """Advance the clock by ``n`` sample periods, one at a time: supervision, target, bridge, commands."""
+        for _ in range(n):
+            self.now_ns += self.calibration.sample_period_ns
+            self.bridge.poll()
+            if not self.target_alive:
+                continue
+            self._deliver_to_target()
+            self.target.tick(self.now_ns)
+            self._wait(self.bridge_sock, lambda: self.received >= self.target.datagrams_out, self._bridge_takes)
+            self._deliver_to_target()
+
+    def _deliver_to_target(self) -> None:
+        """Let the target's socket take every datagram the bridge sent (into its emulated network)."""
+        self._wait(self.target_sock, lambda: self.target.datagrams_in >= self.sent,
+                   lambda: self.target._receive(self.now_ns))
+
+    def kill_target(self) -> None:
+        """The target process dies: nothing is read or sent on its port any more."""
+        self.target_alive = False
+
+    def restart_target(self) -> None:
+        """A new target process on the same port: unbound, its sample counter from 0."""
+        address = self.target_sock.getsockname()
+        self.target_sock.close()
+        self.target_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.target_sock.bind(address)
+        self.target_sock.setblocking(False)
+        self.target = EmulatedTarget(self.target_sock, self.calibration, load_plant_parameters(), self.target_config,
+                                     record_wire=True)
+        self.sent = 0
+        self.received = 0
+        self.target_alive = True
