@@ -12,6 +12,7 @@ publishes one :class:`RigDescription` at start on ``/rig/description``
 * the **hardware limits**: the PZT amplifiers' largest voltage and slew rate, the shaker's largest base
   acceleration (every controller limit is bounded by them; the plant or bridge clips and counts anything
   beyond them: :mod:`tail_common.actuator_limits`);
+* a bridge's **calibration** (raw target volts to engineering units; empty for the simulator);
 * a **session id** naming this run of the rig, and when it started (wall clock): every message that
   must not cross from one graph to another carries the session id (:mod:`tail_common.session`), and of
   two rigs on one domain the later one refuses to start.
@@ -66,6 +67,8 @@ class RigDescription:
     max_pzt_slew_v_per_s: float = param(description="the PZT amplifiers' largest slew rate", unit="V/s", gt=0.0)
     session_started_unix_ns: int = param(0, description="wall-clock time the session started (orders two rigs on "
                                          "one domain)", unit="ns", ge=0)
+    calibration: str = param("", description="a rig bridge's calibration from raw target volts to engineering units "
+                             "(compact JSON, tail_rig_bridge.calibration); empty for the simulator")
 
     def __post_init__(self) -> None:
         validate(self)
@@ -93,7 +96,8 @@ def encode(description: RigDescription) -> str:
 def decode(text: Any) -> RigDescription:
     """Parse and check a description; raises :class:`ConfigError` with a one-line reason for anything else."""
     doc = decode_document(text, SCHEMA, "rig description", MAX_DOCUMENT_BYTES)
-    return from_mapping(RigDescription, doc, where="rig description")
+    # (fields with a default may be absent: descriptions recorded before they existed stay readable)
+    return from_mapping(RigDescription, doc, where="rig description", require_all=False)
 
 
 def check_rate_matches(expected_hz: float, description: RigDescription, who: str) -> None:

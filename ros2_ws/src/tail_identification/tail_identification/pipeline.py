@@ -185,7 +185,7 @@ def recorded_rig_description(metadata: dict | None, name: str) -> RigDescription
     if doc is None:
         raise ConfigError(f"{name} has no rig description in its metadata (rate, clamped tail, full scale): "
                           "record it with bag_recorder while the plant or bridge publishes /rig/description")
-    return from_mapping(RigDescription, doc, where=f"{name}: rig description")
+    return from_mapping(RigDescription, doc, where=f"{name}: rig description", require_all=False)
 
 
 def _simulator_parameters(metadata: dict | None) -> dict | None:

@@ -1,0 +1,255 @@
+"""rig_bridge: the plant simulator's stand-in on a real rig (thin: the logic is in :mod:`.bridge_core`).
+
+It publishes what ``plant_simulator`` publishes -- each tail's strain (``JointState``: position = strain
+ue, effort = excitation force ue/s^2), ``/base/accel`` (m/s^2), ``/clock`` every ``clock_period_samples``,
+the latched ``/rig/description`` (with the calibration) and ``/diagnostics`` -- as the same CDR bytes
+(:mod:`tail_common.cdr`), the frames tagged with the session, stamps from the target's sample counter.
+Controllers, recorder and identification therefore run unchanged. It forwards each tail's command to
+the target and the excitation generator's segments too.
+
+Safety services and topic (``std_srvs``, ``std_msgs``): ``/rig/arm`` (``SetBool``: true arms, false
+ramps to 0 V and disarms), ``/rig/estop`` (``Trigger``) and the topic ``/rig/estop`` (``std_msgs/Bool``,
+true = e-stop): outputs are 0 V until armed. Every event of the core is logged and on ``/diagnostics``.
+
+The datagrams are received on a thread of their own (blocking ``recv``; the core is guarded by a lock
+shared with the executor's callbacks), so a sample is published as soon as it came off the wire.
+Every parameter is a fact of the rig or of the node's start: read-only after start (access policy).
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import AccelStamped
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, String
+from std_srvs.srv import SetBool, Trigger
+
+from tail_common.cdr import AccelStampedEncoder, CdrError, JointStateEncoder, decode_header, decode_joint_state
+from tail_common.cdr import encode_clock
+from tail_common.errors import ConfigError
+from tail_common.parameters import TAILS
+from tail_common.rig_description import RigDescription
+from tail_common.ros.description import publish_rig_description
+from tail_common.ros.node_main import run_node
+from tail_common.ros.parameter_guard import guard_parameters
+from tail_common.ros.parameters import config_from_node, declare_config, declare_value, refuse_undeclared_overrides
+from tail_common.ros.qos import LATCHED_QOS, LOCKSTEP_QOS
+from tail_common.ros.stamps import stamp_from_ns
+from tail_common.segments import decode as decode_segment
+from tail_common.session import check_session_id, frame_session, tag_frame
+from tail_common.topics import BASE_ACCEL_TOPIC, SEGMENTS_TOPIC, command_topic, strain_topic
+from tail_model.rig import new_session_id
+
+from . import protocol
+from .bridge_core import BridgeCore, BridgeSettings
+from .calibration import RigCalibration, load_calibration
+
+__all__ = ["RigBridgeNode", "main", "STATUS_NAME", "ARM_SERVICE", "ESTOP_SERVICE", "ESTOP_TOPIC"]
+
+STATUS_NAME = "rig_bridge: rig"
+ARM_SERVICE = "/rig/arm"
+ESTOP_SERVICE = "/rig/estop"
+ESTOP_TOPIC = "/rig/estop"
+
+
+class RigBridgeNode(Node):
+    """The bridge on the graph (module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__("rig_bridge", **kwargs)
+        calibration_file = declare_value(self, "calibration_file", "", "calibration file; empty = the shipped one",
+                                         read_only=True)
+        session_id = declare_value(self, "session_id", "", "names this run of the rig; empty = a random one",
+                                   read_only=True)
+        self.clock_period_samples = declare_value(self, "clock_period_samples", 100,
+                                                  "publish /clock every this many samples", read_only=True)
+        declare_config(self, "calibration", load_calibration(calibration_file or None))
+        declare_config(self, "", BridgeSettings())
+        self.calibration: RigCalibration = config_from_node(self, "calibration", RigCalibration)
+        self.settings: BridgeSettings = config_from_node(self, "", BridgeSettings)
+        self.session_id = check_session_id(session_id) if session_id else new_session_id()
+        c = self.calibration
+        self.description = RigDescription(
+            session_id=self.session_id, source="rig_bridge", sample_rate_hz=c.sample_rate_hz,
+            acquisition_filter=c.acquisition_filter, strain_full_scale_ue=c.strain_full_scale_ue,
+            clamped_tail=c.clamped_tail, max_base_accel_g=c.max_base_accel_g, max_pzt_voltage_v=c.max_pzt_voltage_v,
+            max_pzt_slew_v_per_s=c.max_pzt_slew_v_per_s, session_started_unix_ns=time.time_ns(),
+            calibration=c.to_json())
+        self._description_pub = publish_rig_description(self, self.description)
+
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind(("0.0.0.0", self.settings.local_port))
+        except OSError as err:
+            raise ConfigError(f"local_port = {self.settings.local_port}: cannot bind ({err.strerror}); "
+                              "choose another or 0") from None
+        self.sock.settimeout(0.1)
+        target = (self.settings.target_host, self.settings.target_port)
+        self._lock = threading.Lock()
+        self.core = BridgeCore(c, self.settings, self.session_id, lambda data: self.sock.sendto(data, target),
+                               clock=time.monotonic)
+
+        self._strain_pub = {t: self.create_publisher(JointState, strain_topic(t), LOCKSTEP_QOS) for t in TAILS}
+        self._accel_pub = self.create_publisher(AccelStamped, BASE_ACCEL_TOPIC, LOCKSTEP_QOS)
+        self._clock_pub = self.create_publisher(ClockMsg, "/clock", 10)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._strain_encoder = [JointStateEncoder(tag_frame(f"{t}_tail_gage", self.session_id), f"{t}_tail")
+                                for t in TAILS]
+        self._accel_encoder = AccelStampedEncoder(tag_frame("shaker_head", self.session_id))
+        for t in TAILS:
+            self.create_subscription(JointState, command_topic(t), lambda m, t=t: self._on_command(t, m),
+                                     LOCKSTEP_QOS, raw=True)
+        self.create_subscription(String, SEGMENTS_TOPIC, self._on_segment, LATCHED_QOS)
+        self.create_subscription(Bool, ESTOP_TOPIC, self._on_estop_topic, 10)
+        self.create_service(SetBool, ARM_SERVICE, self._on_arm)
+        self.create_service(Trigger, ESTOP_SERVICE, self._on_estop)
+        self.counters = {"bad_commands": 0, "foreign_commands": 0, "bad_segments": 0, "foreign_segments": 0}
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.02, self._poll, clock=steady)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        refuse_undeclared_overrides(self)
+        self.parameter_audit = guard_parameters(self)
+        self._running = True
+        self._receiver = threading.Thread(target=self._receive, name="rig_bridge_udp", daemon=True)
+        self._receiver.start()
+        self.get_logger().info(f"bridge to the target at {target[0]}:{target[1]} (local port "
+                               f"{self.sock.getsockname()[1]}), {c.sample_rate_hz:g} Hz, session {self.session_id}; "
+                               f"outputs at 0 V until {ARM_SERVICE}")
+
+    # -- the target ---------------------------------------------------------------------------
+    def _receive(self) -> None:
+        while self._running:
+            try:
+                data = self.sock.recv(protocol.MAX_DATAGRAM_BYTES + 1)
+            except socket.timeout:
+                continue
+            except OSError:
+                return
+            with self._lock:
+                sample = self.core.on_datagram(data, time.monotonic_ns())
+            if sample is None:
+                continue
+            try:
+                self._publish_sample(sample)
+            except Exception:
+                if self.context.ok():
+                    raise
+                return  # (the node is shutting down)
+            self._log_events()
+
+    def _publish_sample(self, sample) -> None:
+        for i, t in enumerate(TAILS):
+            self._strain_pub[t].publish(self._strain_encoder[i].encode(
+                sample.t_ns, sample.strain_ue[i], sample.excitation_force_ue_per_s2[i]))
+        self._accel_pub.publish(self._accel_encoder.encode(sample.t_ns, sample.base_accel_m_s2))
+        if sample.k % self.clock_period_samples == 0:
+            self._clock_pub.publish(encode_clock(sample.t_ns))
+
+    def _poll(self) -> None:
+        with self._lock:
+            self.core.poll()
+        self._log_events()
+
+    def _log_events(self) -> None:
+        events = self.core.events
+        if not events:
+            return
+        publish = False
+        while events:
+            level, text = events.popleft()
+            {"info": self.get_logger().info, "warn": self.get_logger().warn,
+             "error": self.get_logger().error}[level](text)
+            publish = publish or level != "info"
+        if publish:
+            self._publish_diagnostics()
+
+    # -- the graph ----------------------------------------------------------------------------
+    def _on_command(self, tail: str, data: bytes) -> None:
+        try:
+            stamp, frame_id = decode_header(data)
+            _, _, voltage = decode_joint_state(data)
+        except CdrError:
+            self.counters["bad_commands"] += 1
+            return
+        if frame_session(frame_id) != self.session_id:
+            self.counters["foreign_commands"] += 1
+            return
+        if voltage is None:
+            self.counters["bad_commands"] += 1
+            return
+        with self._lock:
+            self.core.on_command(tail, stamp, voltage, time.monotonic_ns())  # (the limiter takes NaN, inf)
+
+    def _on_segment(self, msg: String) -> None:
+        try:
+            segment = decode_segment(msg.data)
+        except ConfigError:
+            self.counters["bad_segments"] += 1
+            return
+        if segment.session_id != self.session_id:
+            self.counters["foreign_segments"] += 1
+            return
+        with self._lock:
+            self.core.forward_segment(msg.data)
+
+    def _on_arm(self, request, response):
+        with self._lock:
+            response.success, response.message = self.core.arm() if request.data else self.core.estop("disarm")
+        self._log_events()
+        return response
+
+    def _on_estop(self, request, response):
+        with self._lock:
+            response.success, response.message = self.core.estop(f"{ESTOP_SERVICE} service")
+        self._log_events()
+        return response
+
+    def _on_estop_topic(self, msg: Bool) -> None:
+        if msg.data:
+            with self._lock:
+                self.core.estop(f"{ESTOP_TOPIC} topic")
+            self._log_events()
+
+    def _publish_diagnostics(self) -> None:
+        with self._lock:
+            values = {**self.core.summary(), **self.counters}
+            error, connected, armed = self.core.error, self.core.connected, self.core.armed
+            t_ns = max(self.core.last_k, 0) * self.core.period_ns
+        if error:
+            level, message = DiagnosticStatus.ERROR, error
+        elif not connected:
+            level, message = DiagnosticStatus.WARN, "waiting for the target"
+        else:
+            level, message = DiagnosticStatus.OK, "armed" if armed else "connected, disarmed (0 V)"
+        status = DiagnosticStatus(level=level, name=STATUS_NAME, message=message, hardware_id="twin_tail_rig",
+                                  values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = stamp_from_ns(t_ns)
+        try:
+            self._diag_pub.publish(msg)
+        except Exception:
+            if self.context.ok():
+                raise
+
+    def destroy_node(self):
+        """Stop the receiver thread and close the socket, then destroy the node."""
+        self._running = False
+        self._receiver.join(timeout=1.0)
+        self.sock.close()
+        return super().destroy_node()
+
+
+def main(args=None) -> None:
+    """Entry point of ``ros2 run tail_rig_bridge tail_rig_bridge``."""
+    raise SystemExit(run_node("rig_bridge", RigBridgeNode, args))
+
+
+if __name__ == "__main__":
+    main()
