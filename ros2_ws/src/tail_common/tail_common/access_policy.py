@@ -15,7 +15,7 @@ The graph has one enclave per role, after the rig's node graph:
 =============================  ==================================================================
 enclave                        runs
 =============================  ==================================================================
-``/tail_rig/plant``            the plant simulator, or the rig bridge that replaces it
+``/tail_rig/plant``            the plant simulator, or the rig bridge that replaces it (``/rig_bridge``)
 ``/tail_rig/generator``        the excitation generator
 ``/tail_rig/right_controller`` the right tail's controller (``/right_tail/tail_controller``)
 ``/tail_rig/left_controller``  the left tail's controller (``/left_tail/tail_controller``)
@@ -26,7 +26,8 @@ enclave                        runs
 ``/tail_rig/monitor``          read-only tools: the main job's and the runner's monitor, collectors,
                                ``ros2 topic echo``, ``ros2 param get``
 ``/tail_rig/operator``         the operator's tools: ``ros2 param set`` on a controller, its
-                               ``enable`` service, the recorder's ``stop``, ``/identification/identify``
+                               ``enable`` service, the recorder's ``stop``, ``/identification/identify``,
+                               the bridge's ``/rig/arm`` and ``/rig/estop`` (service and topic)
 =============================  ==================================================================
 
 Least privilege, as the issue states it: only the generator publishes segments
@@ -38,6 +39,9 @@ base acceleration, the clock and the rig description; only the operator may
 set a controller's parameters or call ``enable``, the recorder's ``stop`` or
 the identification. Choices the issue leaves open, named here:
 
+* arming the bridge and its e-stop are the operator's (an e-stop is as much
+  a command to the rig as an arm; the lab's hardware e-stop, which cuts the
+  amplifiers, is outside the graph and needs no permission);
 * the **bag player** has no enclave: replaying a bag publishes strain and
   commands, which on a secured rig only the plant and the controllers may do;
   replays run on a domain of their own (or with security off);
@@ -64,9 +68,10 @@ import dataclasses
 import fnmatch
 
 from .parameters import TAILS
-from .topics import (AUDIT_TOPIC, BASE_ACCEL_TOPIC, CBC_POINTS_TOPIC, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, IDENTIFICATION_RESULT_TOPIC,
-                     IDENTIFY_SERVICE, PROGRAM_TOPIC, PROGRESS_TOPIC, RIG_DESCRIPTION_TOPIC, SEGMENTS_TOPIC,
-                     command_topic, enable_service, power_topic, strain_topic)
+from .topics import (ARM_SERVICE, AUDIT_TOPIC, BASE_ACCEL_TOPIC, CBC_POINTS_TOPIC, CLOCK_TOPIC, DIAGNOSTICS_TOPIC,
+                     ESTOP_SERVICE, ESTOP_TOPIC, IDENTIFICATION_RESULT_TOPIC, IDENTIFY_SERVICE, PROGRAM_TOPIC,
+                     PROGRESS_TOPIC, RIG_DESCRIPTION_TOPIC, SEGMENTS_TOPIC, command_topic, enable_service, power_topic,
+                     strain_topic)
 
 __all__ = ["Enclave", "ENCLAVES", "ENCLAVE_ROOT", "PARAMETER_SERVICES", "READ_PARAMETER_SERVICES",
            "RUN_TIME_WRITABLE", "PARAMETER_EVENTS_TOPIC", "ROSOUT_TOPIC", "RECORDER_STOP_SERVICE",
@@ -176,14 +181,16 @@ def _build() -> dict[str, Enclave]:
     controllers = tuple(f"/{t}_tail/tail_controller" for t in TAILS)
     operator_calls = (tuple(f"{c}/{s}" for c in controllers for s in ("set_parameters", "set_parameters_atomically"))
                       + tuple(enable_service(t) for t in TAILS)
-                      + (RECORDER_STOP_SERVICE, RECORDER_STATUS_SERVICE, IDENTIFY_SERVICE) + _READ_EVERY_NODE)
+                      + (RECORDER_STOP_SERVICE, RECORDER_STATUS_SERVICE, IDENTIFY_SERVICE, ARM_SERVICE, ESTOP_SERVICE)
+                      + _READ_EVERY_NODE)
     recorder_events = _own_events(("/bag_recorder",), (RECORDER_STOP_SERVICE,))
+    plant_nodes = ("/plant_simulator", "/rig_bridge")
     enclaves = [
-        Enclave(f"{ENCLAVE_ROOT}/plant", "the plant simulator or the rig bridge", ("/plant_simulator",),
+        Enclave(f"{ENCLAVE_ROOT}/plant", "the plant simulator or the rig bridge", plant_nodes,
                 publish=strain + (BASE_ACCEL_TOPIC, CLOCK_TOPIC, RIG_DESCRIPTION_TOPIC) + _PLUMBING_PUBLISH
-                + _own_events(("/plant_simulator",), ()),
-                subscribe=commands + _PUBLIC_READ + _own_events(("/plant_simulator",), ()),
-                serve=_own(("/plant_simulator",))),
+                + _own_events(plant_nodes, ()),
+                subscribe=commands + (ESTOP_TOPIC,) + _PUBLIC_READ + _own_events(plant_nodes, ()),
+                serve=_own(plant_nodes) + (ARM_SERVICE, ESTOP_SERVICE)),
         Enclave(f"{ENCLAVE_ROOT}/generator", "the excitation generator", ("/excitation_generator",),
                 publish=(SEGMENTS_TOPIC, PROGRESS_TOPIC, PROGRAM_TOPIC) + _PLUMBING_PUBLISH
                 + _own_events(("/excitation_generator",), ()),
@@ -209,9 +216,9 @@ def _build() -> dict[str, Enclave]:
         Enclave(f"{ENCLAVE_ROOT}/monitor", "read-only tools: monitors, collectors, topic echo, param get",
                 TOOL_NODES, publish=_PLUMBING_PUBLISH, subscribe=(_EVERY_TOPIC,), serve=_tool_services(),
                 call=_READ_EVERY_NODE + (RECORDER_STATUS_SERVICE,)),
-        Enclave(f"{ENCLAVE_ROOT}/operator", "the operator's tools: param set on a controller, enable, stop, identify",
-                TOOL_NODES, publish=_PLUMBING_PUBLISH, subscribe=(_EVERY_TOPIC,), serve=_tool_services(),
-                call=operator_calls),
+        Enclave(f"{ENCLAVE_ROOT}/operator", "the operator's tools: param set on a controller, enable, stop, identify, "
+                "the bridge's arm and e-stop", TOOL_NODES, publish=_PLUMBING_PUBLISH + (ESTOP_TOPIC,),
+                subscribe=(_EVERY_TOPIC,), serve=_tool_services(), call=operator_calls),
     ]
     return {e.path: e for e in enclaves}
 

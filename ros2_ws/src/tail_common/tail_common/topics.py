@@ -62,6 +62,9 @@ __all__ = [
     "CBC_POINT_SCHEMA",
     "AUDIT_TOPIC",
     "AUDIT_SCHEMA",
+    "ARM_SERVICE",
+    "ESTOP_SERVICE",
+    "ESTOP_TOPIC",
 ]
 
 BASE_ACCEL_TOPIC = "/base/accel"
@@ -94,6 +97,11 @@ AUDIT_TOPIC = "/rig/audit"
 #: Schema of an audit entry: ``t_ns`` (the node's clock: rig time under sim time), ``node``, ``service``,
 #: ``caller``, ``request``, ``response`` (one-line summaries), ``line`` (the logged line).
 AUDIT_SCHEMA = "tail_audit/1"
+#: The rig bridge's safety interface: arm (std_srvs/SetBool: true arms, false ramps to 0 V and disarms), the
+#: e-stop service (std_srvs/Trigger) and the e-stop topic (std_msgs/Bool, true = e-stop).
+ARM_SERVICE = "/rig/arm"
+ESTOP_SERVICE = "/rig/estop"
+ESTOP_TOPIC = "/rig/estop"
 
 
 def tail_namespace(tail: str) -> str:

@@ -31,8 +31,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
 from std_srvs.srv import SetBool, Trigger
 
-from tail_common.cdr import AccelStampedEncoder, CdrError, JointStateEncoder, decode_header, decode_joint_state
-from tail_common.cdr import encode_clock
+from tail_common.cdr import AccelStampedEncoder, CdrError, JointStateEncoder, decode_stamped_joint_state, encode_clock
 from tail_common.errors import ConfigError
 from tail_common.parameters import TAILS
 from tail_common.rig_description import RigDescription
@@ -44,19 +43,17 @@ from tail_common.ros.qos import LATCHED_QOS, LOCKSTEP_QOS
 from tail_common.ros.stamps import stamp_from_ns
 from tail_common.segments import decode as decode_segment
 from tail_common.session import check_session_id, frame_session, tag_frame
-from tail_common.topics import BASE_ACCEL_TOPIC, SEGMENTS_TOPIC, command_topic, strain_topic
+from tail_common.topics import (ARM_SERVICE, BASE_ACCEL_TOPIC, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, ESTOP_SERVICE,
+                                ESTOP_TOPIC, SEGMENTS_TOPIC, command_topic, strain_topic)
 from tail_model.rig import new_session_id
 
 from . import protocol
 from .bridge_core import BridgeCore, BridgeSettings
 from .calibration import RigCalibration, load_calibration
 
-__all__ = ["RigBridgeNode", "main", "STATUS_NAME", "ARM_SERVICE", "ESTOP_SERVICE", "ESTOP_TOPIC"]
+__all__ = ["RigBridgeNode", "main", "STATUS_NAME"]
 
 STATUS_NAME = "rig_bridge: rig"
-ARM_SERVICE = "/rig/arm"
-ESTOP_SERVICE = "/rig/estop"
-ESTOP_TOPIC = "/rig/estop"
 
 
 class RigBridgeNode(Node):
@@ -98,8 +95,8 @@ class RigBridgeNode(Node):
 
         self._strain_pub = {t: self.create_publisher(JointState, strain_topic(t), LOCKSTEP_QOS) for t in TAILS}
         self._accel_pub = self.create_publisher(AccelStamped, BASE_ACCEL_TOPIC, LOCKSTEP_QOS)
-        self._clock_pub = self.create_publisher(ClockMsg, "/clock", 10)
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, 10)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._strain_encoder = [JointStateEncoder(tag_frame(f"{t}_tail_gage", self.session_id), f"{t}_tail")
                                 for t in TAILS]
         self._accel_encoder = AccelStampedEncoder(tag_frame("shaker_head", self.session_id))
@@ -173,8 +170,7 @@ class RigBridgeNode(Node):
     # -- the graph ----------------------------------------------------------------------------
     def _on_command(self, tail: str, data: bytes) -> None:
         try:
-            stamp, frame_id = decode_header(data)
-            _, _, voltage = decode_joint_state(data)
+            stamp, frame_id, _, voltage = decode_stamped_joint_state(data)
         except CdrError:
             self.counters["bad_commands"] += 1
             return

@@ -139,6 +139,10 @@ _SOLE_WRITERS = {
     "rq/plant_simulator/set_parametersRequest": set(),
     "rq/excitation_generator/set_parametersRequest": set(),
     "rq/cbc_driver/set_parametersRequest": set(),
+    "rq/rig/armRequest": {"/tail_rig/operator"},
+    "rq/rig/estopRequest": {"/tail_rig/operator"},
+    "rt/rig/estop": {"/tail_rig/operator"},
+    "rq/rig_bridge/set_parametersRequest": set(),
 }
 
 
