@@ -15,6 +15,7 @@ setup(
          glob.glob("config/*.yaml") + glob.glob("config/*.json")),
         ("share/" + package_name + "/config/experiments",
          glob.glob("config/experiments/*.yaml") + glob.glob("config/experiments/*.json")),
+        ("share/" + package_name + "/config/cbc", glob.glob("config/cbc/*.yaml")),
         ("share/" + package_name + "/launch", glob.glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
@@ -31,6 +32,7 @@ setup(
         "console_scripts": [
             "main_job = tail_bringup.cli.main_job:main",
             "run_experiment = tail_bringup.cli.run_experiment:main",
+            "cbc_s_curve = tail_bringup.cli.cbc_s_curve:main",
         ],
     },
 )

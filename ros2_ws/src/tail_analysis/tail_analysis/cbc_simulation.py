@@ -5,9 +5,9 @@
 (``tail_controllers.core``) on the controlled tails: the driver takes every sample and
 the command that answered it, and the rig pulls the driver's next segment when it
 needs one -- exactly what the plant node, the controller nodes and the driver node do
-in lockstep, without the middleware. The tests of the continuation and
-``scripts/cbc_s_curve.py`` use it; ``tail_bringup.cbc.run_cbc`` runs the same continuation through
-the node graph, and its recorded points equal these, number for number
+in lockstep, without the middleware. The tests of the continuation and the
+``cbc_s_curve`` command (``tail_bringup.cbc_s_curve``) use it; ``tail_bringup.cbc.run_cbc`` runs the same
+continuation through the node graph, and its recorded points equal these, number for number
 (``tail_bringup/test/test_cbc_graph.py``).
 """
 

@@ -50,8 +50,18 @@ The continuation (choices where the issue leaves a choice)
 
 Acceptance of a point
 ---------------------
-* **Settled**: the first tail's fundamental agrees between the two halves of the
-  window within ``steady_tolerance`` (or 4 standard errors, whichever is larger).
+* **Settled**: every tail's fundamental (complex: amplitude and phase) agrees between
+  the two halves of the window within ``steady_tolerance`` of its amplitude (or 4
+  standard errors, whichever is larger). Every tail, not only the first: an
+  uncontrolled tail is the rig's least damped part. With the right tail controlled
+  alone, the closed loop keeps a mode that is mostly the left tail, at 9.17 Hz,
+  decaying at only 0.07 1/s (its own damping plus what the coupling lends it; the
+  quadratic damping adds 0.03 .. 0.1 1/s at 6 .. 20 ue): every reference update
+  starts a transient there which the coupling (87 1/s^2) feeds into the right
+  tail's control force, and which a 1 s window fitted at 8.8 Hz cannot tell from
+  the fundamental (0.37 Hz away). Checking the held tail alone called such windows
+  steady, and the Newton iteration chased the transient (README, Control-based
+  continuation: "the right tail controlled alone").
 * **Within the actuator's authority**: no controlled tail's command reaches
   ``authority_fraction`` of its voltage limit in any window of the point. A point the
   feedback cannot hold this way is reported as ``beyond_authority`` and never
@@ -87,7 +97,8 @@ from tail_common.signal_fits import FourierFit, fourier_fit
 from .settings import CBC_HARMONICS
 
 __all__ = ["CBC_EXCITATIONS", "FAILURE_POLICIES", "POINT_STATUSES", "CBCDriverSettings", "WindowMeasurement",
-           "CBCIteration", "CBCPoint", "ContinuationDriver", "PRIMARY_S_CURVE", "default_driver_settings"]
+           "CBCIteration", "CBCPoint", "ContinuationDriver", "PRIMARY_S_CURVE", "default_driver_settings",
+           "rig_facts"]
 
 #: ``primary``: exciter PZTs, response at the excitation frequency; ``parametric``: shaker, response at half of it.
 CBC_EXCITATIONS = ("primary", "parametric")
@@ -122,7 +133,8 @@ class CBCDriverSettings:
     measure_s: float = param(1.0, description="measurement window", unit="s", gt=0.0)
     max_settle_s: float = param(10.0, description="a response still changing this long after an update is unsettled",
                                 unit="s", gt=0.0)
-    steady_tolerance: float = param(2.0e-3, description="settled: relative change of the fundamental within a window",
+    steady_tolerance: float = param(2.0e-3, description="settled: relative change of every tail's fundamental "
+                                    "within a window",
                                     gt=0.0)
     tolerance: float = param(2.0e-3, description="accepted control fundamental / excitation force "
                              "(non-invasiveness)", gt=0.0, lt=1.0)
@@ -192,14 +204,18 @@ PRIMARY_S_CURVE = dict(excitation="primary", frequency_hz=8.8, exciter_gain=(1.0
                        start_ue=20.0, stop_ue=125.0, step_ue=5.0, initial_forcing_g=0.6)
 
 
-def default_driver_settings(plant: PlantParameters, **fields: Any) -> CBCDriverSettings:
-    """Driver settings whose rig facts (actuator gains, exciter conversion, eta) come from ``plant``."""
-    facts = dict(
+def rig_facts(plant: PlantParameters) -> dict[str, Any]:
+    """The driver settings that describe the rig (actuator gains, exciter conversion, eta), from ``plant``."""
+    return dict(
         actuator_gain_ue_per_s2_v=tuple(plant.tail(t).actuator_gain_ue_per_s2_v for t in TAILS),
         exciter_force_ue_per_s2_per_g=plant.exciter_force_ue_per_s2_per_g,
         parametric_gain_per_s2_g=tuple(plant.tail(t).parametric_gain_per_s2_g for t in TAILS),
     )
-    return CBCDriverSettings(**{**facts, **fields})
+
+
+def default_driver_settings(plant: PlantParameters, **fields: Any) -> CBCDriverSettings:
+    """Driver settings whose rig facts (actuator gains, exciter conversion, eta) come from ``plant``."""
+    return CBCDriverSettings(**{**rig_facts(plant), **fields})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -553,13 +569,15 @@ class ContinuationDriver:
         response = tuple(fourier_fit(t, data[:, 1 + i], f, s.harmonics) for i in (0, 1))
         control = tuple(fourier_fit(t, data[:, 3 + i] * s.actuator_gain_ue_per_s2_v[i], f, s.harmonics)
                         for i in (0, 1))
-        first = tail_index(s.tails[0])
         half = len(t) // 2
-        a = fourier_fit(t[:half], data[:half, 1 + first], f, s.harmonics)
-        b = fourier_fit(t[half:], data[half:, 1 + first], f, s.harmonics)
-        change = abs(abs(a.coefficients[0]) - abs(b.coefficients[0]))
-        sigma = math.hypot(a.standard_error, b.standard_error)
-        settled = bool(change <= max(s.steady_tolerance * abs(response[first].coefficients[0]), 4.0 * sigma))
+        settled = True
+        for i in (0, 1):  # every tail, controlled or not (module docstring, Acceptance)
+            a = fourier_fit(t[:half], data[:half, 1 + i], f, s.harmonics)
+            b = fourier_fit(t[half:], data[half:, 1 + i], f, s.harmonics)
+            change = abs(a.coefficients[0] - b.coefficients[0])
+            sigma = math.hypot(a.standard_error, b.standard_error)
+            settled = settled and bool(change <= max(s.steady_tolerance * abs(response[i].coefficients[0]),
+                                                     4.0 * sigma))
         elapsed_ns = end - self._trial_start_ns
         if not settled and elapsed_ns + self._ns(s.measure_s) <= self._ns(s.max_settle_s):
             self._open_window(self._trial)
