@@ -49,8 +49,6 @@ def main(argv=None) -> int:
             raise ConfigError(f"no preset given; presets: {', '.join(preset_names())} (or a preset file)")
         preset = load_preset(args.preset, plant)
         output = pathlib.Path(args.output or f"out/cbc/{preset.name}")
-        if args.graph and (output / "bag").exists():
-            raise ConfigError(f"{output / 'bag'} exists; remove it or choose another --output")
         curve = trace_s_curve(preset, plant, load_rig_config(None), output, graph=args.graph,
                               sweep=not args.no_sweep)
         written = write_s_curve(curve, output)
