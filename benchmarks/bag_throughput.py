@@ -10,7 +10,9 @@ Measured interleaved and repeated in one run (the machine is shared and noisy; m
   messages/s it sustained (bag messages over the loop's wall time) and drops;
 * ``rosbags_writer``: rosbags' own raw writer loop writing the recorded messages (serialized
   bytes, one MCAP file) as fast as it can; ``bag_writer``: our writer (queue, thread, segments)
-  on the same messages, alone;
+  on the same messages, alone; ``bag_writer_zstd``: the same with zstd chunk compression
+  (``compression="zstd"``), its rate and bytes on disk as ratios against ``bag_writer`` in the
+  same run, and ``read_bag`` of the compressed bag against the uncompressed one;
 * ``rosbags_reader``: rosbags' raw reader loop (iterate, deserialize every message, align the
   rig's channels by stamp in dictionaries) on the recorded bag, in rig samples/s; ``read_bag``:
   the offline reader on the same bag.
@@ -129,7 +131,7 @@ def writers(bag: str, scratch: str) -> dict:
     """rosbags' raw writer loop and our writer on the recorded messages, messages/s."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from tail_bags.reader import bag_info, iter_messages
+    from tail_bags.reader import bag_info, iter_messages, read_bag
     from tail_bags.writer import BagWriter, typestore
 
     info = bag_info(bag)
@@ -141,16 +143,25 @@ def writers(bag: str, scratch: str) -> dict:
         for topic, t_ns, data in messages:
             writer.write(conns[topic], t_ns, data)
     raw = len(messages) / (time.perf_counter() - t0)
-    t0 = time.perf_counter()
-    ours = BagWriter(ours_path)
-    ids = {t: ours.add_topic(t, info.topics[t].msgtype) for t in info.topics}
-    for topic, _, data in messages:
-        ours.put(ids[topic], data)
-    ours.close()
-    mine = len(messages) / (time.perf_counter() - t0)
+    out = {"rosbags_writer": raw}
+    for compression in ("none", "zstd"):
+        path = f"{ours_path}_{compression}"
+        t0 = time.perf_counter()
+        ours = BagWriter(path, compression=compression)
+        ids = {t: ours.add_topic(t, info.topics[t].msgtype) for t in info.topics}
+        for topic, _, data in messages:
+            ours.put(ids[topic], data)
+        ours.close()
+        key = "bag_writer" if compression == "none" else f"bag_writer_{compression}"
+        out[key] = len(messages) / (time.perf_counter() - t0)
+        out[f"{key}_bytes"] = sum(os.path.getsize(os.path.join(path, f)) for f in os.listdir(path)
+                                  if f.endswith(".mcap"))
+        t0 = time.perf_counter()
+        samples = len(read_bag(path).t_ns)
+        out[f"{key}_read_samples_per_s"] = samples / (time.perf_counter() - t0)
+        shutil.rmtree(path)
     shutil.rmtree(raw_path)
-    shutil.rmtree(ours_path)
-    return {"rosbags_writer": raw, "bag_writer": mine}
+    return out
 
 
 def readers(bag: str) -> dict:
@@ -227,6 +238,12 @@ def main() -> None:
     print(f"  rosbags raw writer loop:     {raw_writer:8.0f} messages/s {all_runs('io', 'rosbags_writer')}")
     print(f"  bag_writer (queue, thread, segments): {med('io', 'bag_writer'):8.0f} messages/s "
           f"(x{med('io', 'bag_writer') / raw_writer:.2f}) {all_runs('io', 'bag_writer')}")
+    zstd, plain = med("io", "bag_writer_zstd"), med("io", "bag_writer")
+    zstd_mb, plain_mb = med("io", "bag_writer_zstd_bytes") / 1e6, med("io", "bag_writer_bytes") / 1e6
+    read_ratio = med("io", "bag_writer_zstd_read_samples_per_s") / med("io", "bag_writer_read_samples_per_s")
+    print(f"  bag_writer, zstd chunks:     {zstd:8.0f} messages/s (x{zstd / plain:.2f} of uncompressed) "
+          f"{all_runs('io', 'bag_writer_zstd')}; files x{zstd_mb / plain_mb:.3f} of uncompressed "
+          f"({zstd_mb:.2f} MB vs {plain_mb:.2f} MB); read_bag x{read_ratio:.2f} of uncompressed")
     print(f"  rosbags raw reader loop:     {raw_reader:8.0f} samples/s {all_runs('io', 'rosbags_reader')}")
     print(f"  read_bag:                    {med('io', 'read_bag'):8.0f} samples/s "
           f"(x{med('io', 'read_bag') / raw_reader:.1f}) {all_runs('io', 'read_bag')}")

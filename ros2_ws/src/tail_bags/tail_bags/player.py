@@ -42,6 +42,7 @@ from tail_common.ros.stamps import stamp_from_ns
 from .qos import playback_qos
 from .reader import bag_info, iter_messages
 from .recorder import message_class
+from .writer import BAG_METADATA_TOPIC
 
 __all__ = ["PlayerSettings", "BagPlayerNode", "main"]
 
@@ -85,7 +86,9 @@ class BagPlayerNode(Node):
         if not s.bag:
             raise BagError("bag is empty; pass the bag directory (-p bag:=<dir>)")
         self.info = bag_info(s.bag)
-        topics = sorted(self.info.topics) if "*" in s.topics else [t for t in s.topics if t in self.info.topics]
+        # ``*`` leaves out the recorder's own metadata messages (named, they are played).
+        everything = sorted(t for t in self.info.topics if t != BAG_METADATA_TOPIC)
+        topics = everything if "*" in s.topics else [t for t in s.topics if t in self.info.topics]
         unknown = [t for t in s.topics if t != "*" and t not in self.info.topics]
         if unknown:
             raise BagError(f"topic {unknown[0]} is not in bag {self.info.path}; it holds "

@@ -23,16 +23,24 @@ bytes of all messages of a topic at once (numpy), after checking that every
 message has the reference message's structure; any message that does not is
 decoded on its own, so the fast path never changes a value.
 
+Metadata: from metadata.yaml's ``custom_data``; a bag whose metadata.yaml has
+no experiment metadata (one converted by ``rosbags-convert``, which writes
+``custom_data: null`` but copies every message) gets it, and the recording
+record, from the writer's own messages on
+:data:`~tail_bags.writer.BAG_METADATA_TOPIC` (the one of the highest segment:
+the clean stop's says ``"state": "closed"``).
+
 After a crash the reader sees the closed segments listed in metadata.yaml:
 ``BagInfo.complete`` is False (the recording never reached its clean stop)
 and ``BagInfo.partial_files`` names the unclosed segment left under
 ``.open/``, which is not read.
 
-Integrity: the writer records a CRC-32 of every closed segment (rosbags
-writes no MCAP chunk CRCs, and a damaged chunk reads as a silently shorter
-file); :func:`bag_info` checks each segment against it and lists the ones
+Integrity: the writer records a CRC-32 of every closed segment (the MCAP
+chunk CRCs cover only the chunks, not the indexes and summary that a reader
+trusts); :func:`bag_info` checks each segment against it and lists the ones
 that differ or are missing (``BagInfo.corrupt_files``: the bag is then not
-``complete``). :func:`read_bag` also checks the sample index: every sample
+``complete``), which :func:`read_bag` leaves out (their samples are a gap;
+:func:`iter_messages` raises on a damaged chunk). :func:`read_bag` also checks the sample index: every sample
 instant of the rig's sample period between the first and the last must be
 there, and each missing run is a gap (``BagData.gaps``, rig-time ranges in
 ns; a bag with gaps is not ``BagData.complete``).
@@ -63,7 +71,7 @@ from tail_common.segments import decode
 from tail_common.topics import BASE_ACCEL_TOPIC, SEGMENTS_TOPIC, command_topic, strain_topic
 
 from .metadata import EXPERIMENT_KEY, decode_metadata
-from .writer import OPEN_DIR, RECORDING_KEY, file_crc32, typestore
+from .writer import BAG_METADATA_SCHEMA, BAG_METADATA_TOPIC, OPEN_DIR, RECORDING_KEY, file_crc32, typestore
 
 
 def _memoize_mcap_qos() -> None:
@@ -157,10 +165,34 @@ def bag_info(path: str | pathlib.Path) -> BagInfo:
             start, duration, count = reader.start_time, reader.duration, reader.message_count
     except (ReaderError, OSError, KeyError, ValueError, struct.error) as err:
         raise BagError(f"bag {path} cannot be read: {_first_line(err)}") from None
+    if recording is None and BAG_METADATA_TOPIC in topics:  # metadata.yaml not ours (a converted bag)
+        recording, metadata = _metadata_from_messages(path)
     files = tuple(path / pathlib.PurePath(p).name for p in info.get("relative_file_paths", []))
     partial = tuple(sorted((path / OPEN_DIR).glob("*/*.mcap"))) if (path / OPEN_DIR).is_dir() else ()
     return BagInfo(path, topics, files, start if count else 0, max(duration - 1, 0) if count else 0, count,
                    str(info.get("ros_distro", "")), recording, metadata, partial, _corrupt_files(files, recording))
+
+
+def _metadata_from_messages(path: pathlib.Path) -> tuple[dict | None, dict | None]:
+    """``(recording, experiment metadata)`` from the bag's own metadata messages (module docstring)."""
+    store = typestore()
+    best = None
+    try:
+        with Reader(path) as reader:
+            conns = [c for c in reader.connections if c.topic == BAG_METADATA_TOPIC]
+            for _, _, data in reader.messages(conns):
+                doc = json.loads(store.deserialize_cdr(data, "std_msgs/msg/String").data)
+                if not isinstance(doc, dict) or doc.get("schema") != BAG_METADATA_SCHEMA:
+                    raise ValueError(f"a {BAG_METADATA_TOPIC} message is not of schema {BAG_METADATA_SCHEMA}")
+                if best is None or doc["segment"] >= best["segment"]:
+                    best = doc
+        if best is None:
+            return None, None
+        custom = best["custom_data"]
+        recording = json.loads(custom[RECORDING_KEY]) if RECORDING_KEY in custom else None
+        return recording, decode_metadata(custom.get(EXPERIMENT_KEY))
+    except (ReaderError, OSError, KeyError, TypeError, ValueError, struct.error) as err:
+        raise BagError(f"bag {path}: its {BAG_METADATA_TOPIC} messages are corrupt ({_first_line(err)})") from None
 
 
 def _corrupt_files(files: tuple, recording: dict | None) -> tuple:
@@ -178,15 +210,19 @@ def _corrupt_files(files: tuple, recording: dict | None) -> tuple:
 
 def iter_messages(bag: str | pathlib.Path | BagInfo, topics: Iterable[str] | None = None,
                   start_ns: int | None = None) -> Iterator[tuple[str, int, bytes]]:
-    """Raw ``(topic, t_ns, cdr_bytes)`` in bag-time order across all segments (ties keep recording order)."""
+    """Raw ``(topic, t_ns, cdr_bytes)`` in bag-time order across all segments (ties keep recording order).
+
+    ``topics=None``: every recorded topic, not the writer's own metadata messages
+    (:data:`~tail_bags.writer.BAG_METADATA_TOPIC`; named in ``topics``, they are yielded).
+    """
     info = bag if isinstance(bag, BagInfo) else bag_info(bag)
-    wanted = None if topics is None else set(topics)
+    wanted = set(info.topics) - {BAG_METADATA_TOPIC} if topics is None else set(topics)
     with contextlib.ExitStack() as stack:
         streams = []
         try:
             for file in info.files:
                 reader = stack.enter_context(Reader(file))
-                conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
+                conns = [c for c in reader.connections if c.topic in wanted]
                 if conns:
                     streams.append(((c.topic, t, data) for c, t, data in reader.messages(conns, start=start_ns)))
             yield from heapq.merge(*streams, key=lambda m: m[1])
@@ -298,11 +334,15 @@ def read_bag(path: str | pathlib.Path) -> BagData:
         raise BagError(f"bag {info.path} holds no rig samples: topic {missing[0]} was not recorded")
     raw: dict[str, list[bytes]] = collections.defaultdict(list)
     wanted = {*needed, *command.values(), SEGMENTS_TOPIC}
+    corrupt = {file for file, _ in info.corrupt_files}
     try:
-        with Reader(info.path) as reader:
-            conns = [c for c in reader.connections if c.topic in wanted]
-            for conn, _, data in reader.messages(conns):
-                raw[conn.topic].append(data)
+        for file in info.files:  # a corrupt segment is left out: its samples are a gap
+            if file in corrupt:
+                continue
+            with Reader(file) as reader:
+                conns = [c for c in reader.connections if c.topic in wanted]
+                for conn, _, data in reader.messages(conns):
+                    raw[conn.topic].append(data)
     except (ReaderError, OSError, struct.error) as err:
         raise BagError(f"bag {info.path} cannot be read: {_first_line(err)}") from None
 

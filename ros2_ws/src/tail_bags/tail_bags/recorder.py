@@ -98,7 +98,7 @@ from tail_common.topics import (
 
 from .metadata import EXPERIMENT_KEY, encode_metadata, experiment_metadata, package_versions, source_revision
 from .qos import offered_profile, subscription_qos
-from .writer import TIMESTAMP_MODES, BagWriter, WriterStats
+from .writer import BAG_METADATA_TOPIC, COMPRESSIONS, TIMESTAMP_MODES, BagWriter, WriterStats
 
 #: Sample acknowledgements wait while the writer thread has this many messages still to write.
 ACK_QUEUE_LIMIT = 50_000
@@ -150,6 +150,8 @@ class RecorderSettings:
     drain_timeout_s: float = param(10.0, description="on a clean stop, wait at most this long for messages "
                                    "published before it", unit="s", ge=0.0)
     ros_distro: str = param("jazzy", description="ros_distro written to metadata.yaml")
+    compression: str = param("none", description="MCAP chunk compression (zstd: smaller files for long recordings, "
+                             "at the writer-thread cost bag_throughput.py measures)", choices=COMPRESSIONS)
     acknowledge_samples: bool = param(False, description="publish /rig/sample_ack: the newest sample taken on every "
                                       "sample topic, so that a plant paced by it never outruns the recorder")
     ack_every_samples: int = param(100, description="acknowledge after this many samples (and every 20 ms)", ge=1)
@@ -224,7 +226,7 @@ class BagRecorderNode(Node):
         self._rig_description: Mapping | None = None
         output = s.output or datetime.datetime.now(datetime.timezone.utc).strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
         self.writer = BagWriter(output, timestamps=s.timestamps, segment_duration_s=s.segment_duration_s,
-                                queue_capacity=s.queue_capacity, ros_distro=s.ros_distro)
+                                queue_capacity=s.queue_capacity, ros_distro=s.ros_distro, compression=s.compression)
         self.path = self.writer.path
         self._packages = package_versions()
         self._revision = source_revision()
@@ -321,6 +323,8 @@ class BagRecorderNode(Node):
         names_types = dict(self.get_topic_names_and_types())
         wanted = names_types if self.settings.all_topics else self.settings.topics
         for topic in wanted:
+            if topic == BAG_METADATA_TOPIC:  # (a player's replay of a bag: the writer writes its own)
+                continue
             if topic not in self._subs and topic not in self._refused and topic in names_types:
                 infos = self.get_publishers_info_by_topic(topic)
                 self._subscribe(topic, names_types[topic][0], [i.qos_profile for i in infos])

@@ -1,4 +1,4 @@
-"""Crash-safe rosbag2 writer: MCAP segments written with rosbags, fed from a bounded queue by a thread.
+"""Crash-safe rosbag2 writer: MCAP segments as Jazzy writes them, fed from a bounded queue by a thread.
 
 ROS-free: the recorder node (:mod:`.bag_recorder`) only hands it serialized
 messages; benchmarks and tests drive it directly.
@@ -11,16 +11,48 @@ Bag layout (rosbag2 version 9, MCAP storage: what Jazzy's ``ros2 bag record
     <bag>/<bag>_1.mcap
     <bag>/.open/<bag>_2/<bag>_2.mcap     the segment being written (moved up when it closes)
 
-Each segment is an ordinary rosbags ``Writer`` bag written in a staging
-directory; closing it writes the MCAP summary and footer, fsyncs it and moves
-the file up with an atomic rename, then ``metadata.yaml`` is replaced (temp
-file, fsync, rename) to list it. So at every instant ``metadata.yaml`` lists
-exactly the segments that are complete on disk.
+Each segment is one MCAP file (:mod:`.mcap_file`: the records Jazzy's
+rosbag2 MCAP storage writes, ``topic_type_hash`` on every channel, the
+``rosbag2`` metadata record) written in a staging directory; closing it writes
+the MCAP summary and footer, fsyncs it and moves the file up with an atomic
+rename, then ``metadata.yaml`` is replaced (temp file, fsync, rename) to list
+it. So at every instant ``metadata.yaml`` lists exactly the segments that are
+complete on disk.
+
+Each file stands on its own (a tool that reads only the MCAP file, with no
+metadata.yaml, still finds the experiment):
+
+* its ``rosbag2`` metadata record holds the bag's metadata for that file
+  (``ros_distro``, QoS, type hashes, and ``custom_data``: the experiment
+  metadata as in metadata.yaml, the recording record with that file's state).
+  Choice: the record describes its own file (files, counts, times), as rosbags
+  writes it and ``ros2 bag reindex`` rebuilds it, not the whole bag so far as
+  rosbag2 does; with 1-s segments a whole-bag record in every file would grow
+  with the square of the recording's length. For the same reason the copies
+  inside the files leave out the recording record's ``segment_crc32`` map
+  (the CRCs of all earlier files), which only metadata.yaml carries;
+* the same ``custom_data`` is also the last message of the file, on
+  :data:`BAG_METADATA_TOPIC` (``std_msgs/String``, JSON of schema
+  :data:`BAG_METADATA_SCHEMA`), logged at the segment's last bag time: tools
+  that copy messages only (``rosbags-convert``, which writes
+  ``custom_data: null``, or ``ros2 bag convert``) keep it, and the reader
+  falls back on it when a bag's metadata.yaml has no experiment metadata.
+  These messages are the writer's own: not in ``received``/``written``, but in
+  the files' and metadata.yaml's message counts (they are in the files).
+
+``custom_data["wall_clock_start"]`` is the wall-clock (UTC, ISO 8601) time the
+writer was created: under sim time the bag's own ``starting_time`` is rig time
+(from 0, so a rosbag2 tool shows a date in 1970), and this is when it was
+recorded.
+
+``compression="zstd"`` compresses every MCAP chunk with zstd (rosbag2's MCAP
+chunk compression, see :mod:`.mcap_file`); its cost is measured in
+``benchmarks/bag_throughput.py``.
 
 What a crash (SIGKILL, power loss) leaves: every closed segment, readable
 by rosbags, the ``mcap`` package and ``ros2 bag``, listed in metadata.yaml
 (whose ``custom_data`` still says ``"state": "recording"``); the open
-segment's partial file under ``.open/`` (rosbags keeps the current MCAP
+segment's partial file under ``.open/`` (the MCAP writer keeps the current
 chunk in memory, so it holds at most the chunks already flushed, and no
 index) is listed nowhere and read by nobody. The loss is the open segment
 plus whatever was still queued: a segment is closed when its messages span
@@ -52,6 +84,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import datetime
 import json
 import math
 import os
@@ -65,11 +98,12 @@ from typing import Mapping, Sequence
 
 import yaml
 from rosbags.interfaces import Qos
-from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import Stores, get_typestore
 
 from tail_common.errors import BagError
+
+from .mcap_file import COMPRESSIONS, McapFileWriter
 
 __all__ = [
     "BagWriter",
@@ -79,6 +113,11 @@ __all__ = [
     "RECORDING_KEY",
     "RECORDING_SCHEMA",
     "TIMESTAMP_MODES",
+    "COMPRESSIONS",
+    "BAG_METADATA_TOPIC",
+    "BAG_METADATA_SCHEMA",
+    "WALL_CLOCK_START_KEY",
+    "iso_utc",
     "typestore",
     "is_stamped_type",
     "header_stamp_ns",
@@ -92,6 +131,11 @@ OPEN_DIR = ".open"
 RECORDING_KEY = "tail_testbed.recording"
 RECORDING_SCHEMA = "tail_testbed_recording/1"
 TIMESTAMP_MODES = ("header", "receive")
+#: Topic of the writer's own message closing every segment: the bag's custom_data (module docstring).
+BAG_METADATA_TOPIC = "/tail_testbed/bag_metadata"
+BAG_METADATA_SCHEMA = "tail_testbed_bag_metadata/1"
+#: custom_data key of the wall-clock start (UTC, ISO 8601, microseconds).
+WALL_CLOCK_START_KEY = "wall_clock_start"
 _STAMPED_FIRST_FIELDS = {"std_msgs/msg/Header"}
 _STAMPED_TYPES = {"rosgraph_msgs/msg/Clock"}
 #: Messages written per batch; after each batch the writer thread re-checks the wall-clock split and
@@ -139,6 +183,12 @@ def header_stamp_ns(data: bytes | memoryview) -> int | None:
     return sec * 1_000_000_000 + nanosec
 
 
+def iso_utc(t_ns: int) -> str:
+    """ISO 8601 UTC text of a wall-clock time in ns since the epoch (microseconds, ``Z``)."""
+    start = datetime.datetime.fromtimestamp(t_ns // 1000 / 1e6, tz=datetime.timezone.utc)
+    return start.isoformat(timespec="microseconds").replace("+00:00", "Z")
+
+
 def segment_file_name(bag_name: str, index: int) -> str:
     """File name of segment ``index`` (rosbag2's split naming: ``<bag>_<index>.mcap``)."""
     return f"{bag_name}_{index}.mcap"
@@ -160,7 +210,7 @@ class _Topic:
 class _Segment:
     index: int
     staging: pathlib.Path
-    writer: Writer
+    writer: McapFileWriter
     opened_wall: float
     first_ns: int
     connections: dict = dataclasses.field(default_factory=dict)
@@ -190,6 +240,7 @@ class BagWriter:
     segment_duration_s : close a segment after this much bag time or wall time
     queue_capacity : messages the queue holds before ``put`` drops (and counts)
     custom_data : initial ``custom_data`` entries (string values)
+    compression : MCAP chunk compression, ``"none"`` or ``"zstd"`` (module docstring)
     ros_distro : ``ros_distro`` written to metadata.yaml
     fsync : fsync closed segments and metadata (survives power loss, not only a crash)
     clock : monotonic seconds the wall-clock split reads (injectable: tests control it; default ``time.monotonic``)
@@ -197,7 +248,7 @@ class BagWriter:
 
     def __init__(self, path: str | os.PathLike, *, timestamps: str = "header", segment_duration_s: float = 1.0,
                  queue_capacity: int = 1_000_000, custom_data: Mapping[str, str] | None = None,
-                 ros_distro: str = "jazzy", fsync: bool = True, clock=time.monotonic):
+                 ros_distro: str = "jazzy", fsync: bool = True, clock=time.monotonic, compression: str = "none"):
         self.path = pathlib.Path(path)
         if timestamps not in TIMESTAMP_MODES:
             raise BagError(f"timestamps = {timestamps!r}; accepted: {', '.join(TIMESTAMP_MODES)}")
@@ -205,6 +256,8 @@ class BagWriter:
             raise BagError(f"segment_duration_s = {segment_duration_s!r} must be > 0")
         if queue_capacity < 1:
             raise BagError(f"queue_capacity = {queue_capacity!r} must be >= 1")
+        if compression not in COMPRESSIONS:
+            raise BagError(f"compression = {compression!r}; accepted: {', '.join(COMPRESSIONS)}")
         if self.path.exists():
             raise BagError(f"bag {self.path} exists already; choose a new path (nothing was overwritten)")
         try:
@@ -217,6 +270,7 @@ class BagWriter:
         self._segment_ns = int(round(segment_duration_s * 1e9))
         self.queue_capacity = int(queue_capacity)
         self.ros_distro = ros_distro
+        self.compression = compression
         self._fsync = fsync
         self._clock = clock
         self._queue: collections.deque = collections.deque()
@@ -243,6 +297,8 @@ class BagWriter:
         self.error: BaseException | None = None
         self.wall_clock_start_ns = time.time_ns()
         self.wall_clock_stop_ns: int | None = None
+        self._custom[WALL_CLOCK_START_KEY] = iso_utc(self.wall_clock_start_ns)
+        self._metadata_topic = self._new_topic(BAG_METADATA_TOPIC, "std_msgs/msg/String", (), None)
         self._write_metadata("recording")
         self._thread = threading.Thread(target=self._run, name=f"bag writer {self.name}", daemon=True)
         self._thread.start()
@@ -250,27 +306,33 @@ class BagWriter:
     # -- producer side (any thread, never blocks) ---------------------------------------------
     def add_topic(self, name: str, msgtype: str, offered_qos: Sequence[Qos] = (), type_hash: str | None = None) -> int:
         """Register a topic (once; its QoS is frozen from then on); returns the id ``put`` takes."""
+        if name == BAG_METADATA_TOPIC:
+            raise BagError(f"topic {name} is the bag writer's own (its metadata in every file); it cannot be recorded")
         with self._lock:
             if name in self._topic_ids:
                 topic = self._topics[self._topic_ids[name]]
                 if topic.msgtype != msgtype:
                     raise BagError(f"topic {name} is already recorded as {topic.msgtype}, not {msgtype}")
                 return topic.id
-            store = typestore()
-            if msgtype not in store.fielddefs:
-                raise BagError(f"topic {name}: type {msgtype} has no message definition in rosbags' Jazzy "
-                               "type store; it cannot be recorded")
-            msgdef, _ = store.generate_msgdef(msgtype, ros_version=2)
-            known_hash = store.hash_rihs01(msgtype)
-            if type_hash and type_hash != known_hash:
-                raise BagError(f"topic {name}: type {msgtype} has hash {type_hash} on the graph but {known_hash} "
-                               "in rosbags' Jazzy definitions; refusing to embed a mismatched definition")
-            topic = _Topic(len(self._topics) + 1, name, msgtype, tuple(offered_qos), known_hash, msgdef,
-                           is_stamped_type(msgtype))
-            self._topics[topic.id] = topic
-            self._topic_ids[name] = topic.id
-            self._metadata_dirty = True
-            return topic.id
+            return self._new_topic(name, msgtype, offered_qos, type_hash).id
+
+    def _new_topic(self, name: str, msgtype: str, offered_qos: Sequence[Qos], type_hash: str | None) -> _Topic:
+        """Enter a new topic (the caller holds the lock or is the constructor)."""
+        store = typestore()
+        if msgtype not in store.fielddefs:
+            raise BagError(f"topic {name}: type {msgtype} has no message definition in rosbags' Jazzy "
+                           "type store; it cannot be recorded")
+        msgdef, _ = store.generate_msgdef(msgtype, ros_version=2)
+        known_hash = store.hash_rihs01(msgtype)
+        if type_hash and type_hash != known_hash:
+            raise BagError(f"topic {name}: type {msgtype} has hash {type_hash} on the graph but {known_hash} "
+                           "in rosbags' Jazzy definitions; refusing to embed a mismatched definition")
+        topic = _Topic(len(self._topics) + 1, name, msgtype, tuple(offered_qos), known_hash, msgdef,
+                       is_stamped_type(msgtype))
+        self._topics[topic.id] = topic
+        self._topic_ids[name] = topic.id
+        self._metadata_dirty = True
+        return topic
 
     def topic_id(self, name: str) -> int | None:
         """Id of a registered topic, or None."""
@@ -331,7 +393,6 @@ class BagWriter:
             self._thread.join()
             self._closed = True
             if self.error is None:
-                self.wall_clock_stop_ns = time.time_ns()
                 try:
                     self._write_metadata("closed")
                     shutil.rmtree(self.path / OPEN_DIR, ignore_errors=True)
@@ -361,7 +422,12 @@ class BagWriter:
             while queue:
                 self._write(*queue.popleft())
             self._flush_pending(0)
-            self._close_segment()
+            self.wall_clock_stop_ns = time.time_ns()
+            if self._segment is None and self._files:
+                # The last segment was closed already (by the wall clock): one more, holding only the
+                # metadata message, so that the files alone also say the recording stopped cleanly.
+                self._open_segment(max(f["start_ns"] + f["duration_ns"] for f in self._files))
+            self._close_segment(final=True)
         except BaseException as err:  # reported at once by the node (``error``), and by close()
             self.error = err
             self._queue.clear()
@@ -398,10 +464,13 @@ class BagWriter:
             seg = None
         if seg is None:
             seg = self._open_segment(t_ns)
+        self._append_to(seg, topic, t_ns, data)
+
+    def _append_to(self, seg: _Segment, topic: _Topic, t_ns: int, data: bytes) -> None:
         conn = seg.connections.get(topic.id)
         if conn is None:
-            conn = seg.writer.add_connection(topic.name, topic.msgtype, msgdef=topic.msgdef, rihs01=topic.type_hash,
-                                             offered_qos_profiles=list(topic.offered_qos))
+            conn = seg.writer.add_channel(topic.name, topic.msgtype, topic.msgdef, topic.type_hash,
+                                          dump_qos_v9(list(topic.offered_qos)))
             seg.connections[topic.id] = conn
         seg.writer.write(conn, t_ns, data)
         seg.counts[topic.id] += 1
@@ -420,63 +489,94 @@ class BagWriter:
         self._next_index += 1
         stem = segment_file_name(self.name, index)[: -len(".mcap")]
         staging = self.path / OPEN_DIR / stem
-        writer = Writer(staging, version=ROSBAG2_VERSION, storage_plugin=StoragePlugin.MCAP)
-        writer.open()
+        staging.mkdir(parents=True)
+        writer = McapFileWriter(staging / segment_file_name(self.name, index), self.compression)
         self._segment = _Segment(index, staging, writer, self._clock(), first_ns)
         return self._segment
 
-    def _close_segment(self) -> None:
-        """Finish the open segment and list it; a crash inside this (the rosbags close, some ms) loses it too.
+    def _close_segment(self, final: bool = False) -> None:
+        """Finish the open segment and list it; a crash inside this (the file's close, some ms) loses it too.
 
-        The file is moved up as soon as it is complete and fsynced before
-        metadata.yaml lists it, so metadata.yaml never names a file that a
-        power loss could leave incomplete.
+        The segment's last message is the bag's custom_data (on
+        :data:`BAG_METADATA_TOPIC`) and its ``rosbag2`` record the file's
+        metadata (module docstring); ``final`` (the clean stop's last segment)
+        marks both ``"state": "closed"``. The file is moved up as soon as it is
+        complete and fsynced before metadata.yaml lists it, so metadata.yaml
+        never names a file that a power loss could leave incomplete.
         """
         seg, self._segment = self._segment, None
         if seg is None:
             return
         self.closing = True
-        seg.writer.close()
         name = segment_file_name(self.name, seg.index)
+        put = sum(seg.counts.values())  # messages put (not the metadata message)
+        state = "closed" if final else "recording"
+        with self._lock:
+            custom = dict(self._custom)
+        custom[RECORDING_KEY] = self._recording_record(state, len(self._files) + 1, self.written + put,
+                                                       with_crcs=False)
+        meta = self._metadata_topic
+        self._append_to(seg, meta, seg.max_ns if seg.counts else seg.first_ns, _string_cdr(json.dumps(
+            {"schema": BAG_METADATA_SCHEMA, "segment": seg.index, "ros_distro": self.ros_distro,
+             "custom_data": custom}, sort_keys=True)))
+        entry = {"path": name, "start_ns": seg.min_ns, "duration_ns": seg.max_ns - seg.min_ns,
+                 "message_count": put + 1}
+        topics = [dataclasses.replace(self._topics[i], count=n) for i, n in sorted(seg.counts.items())]
+        seg.writer.close(_yaml_text(self._bag_information(topics, [entry], custom)))
         os.replace(seg.staging / name, self.path / name)
         if self._fsync:
             _fsync_file(self.path / name)
         shutil.rmtree(seg.staging)
-        count = sum(seg.counts.values())
-        self._files.append({"path": name, "start_ns": seg.min_ns, "duration_ns": seg.max_ns - seg.min_ns,
-                            "message_count": count, "crc32": file_crc32(self.path / name)})
+        self._files.append({**entry, "crc32": file_crc32(self.path / name)})
         for topic_id, n in seg.counts.items():
             self._topics[topic_id].count += n
-        self.written += count
+        self.written += put
         self._write_metadata("recording")
         self.closing = False
 
     # -- metadata.yaml -------------------------------------------------------------------------
-    def _recording_record(self, state: str) -> str:
-        return json.dumps({
+    def _recording_record(self, state: str, closed_segments: int, written: int, with_crcs: bool = True) -> str:
+        record = {
             "schema": RECORDING_SCHEMA,
             "state": state,
             "timestamps": self.timestamps,
             "segment_duration_s": self.segment_duration_s,
             "queue_capacity": self.queue_capacity,
+            "compression": self.compression,
             "received": self.received,
             "dropped": self.dropped,
-            "written": self.written,
+            "written": written,
             "max_queue_depth": self.max_queue_depth,
-            "closed_segments": len(self._files),
-            # rosbags writes no MCAP chunk CRCs; the reader checks every closed segment against these.
-            "segment_crc32": {f["path"]: f["crc32"] for f in self._files},
+            "closed_segments": closed_segments,
             "wall_clock_start_ns": self.wall_clock_start_ns,
             "wall_clock_stop_ns": self.wall_clock_stop_ns,
-        }, sort_keys=True)
+        }
+        if with_crcs:
+            # A damaged chunk of an uncompressed MCAP file can read as a silently shorter file; the reader
+            # checks every closed segment against these.
+            record["segment_crc32"] = {f["path"]: f["crc32"] for f in self._files}
+        return json.dumps(record, sort_keys=True)
 
     def _write_metadata(self, state: str) -> None:
         with self._lock:
             topics = list(self._topics.values())
             custom = dict(self._custom)
             self._metadata_dirty = False
-        custom[RECORDING_KEY] = self._recording_record(state)
-        files = list(self._files)
+        custom[RECORDING_KEY] = self._recording_record(state, len(self._files), self.written)
+        text = _yaml_text({"rosbag2_bagfile_information": self._bag_information(topics, list(self._files), custom)})
+        target = self.path / "metadata.yaml"
+        tmp = self.path / "metadata.yaml.tmp"
+        with open(tmp, "w", encoding="utf-8") as handle:
+            handle.write(text)
+            if self._fsync:
+                handle.flush()
+                os.fsync(handle.fileno())
+        os.replace(tmp, target)
+        if self._fsync:
+            _fsync_dir(self.path)
+
+    def _bag_information(self, topics: list, files: list, custom: dict) -> dict:
+        """The body of metadata.yaml (rosbag2 version 9) for these topics (with counts) and files."""
         if files:
             start = min(f["start_ns"] for f in files)
             end = max(f["start_ns"] + f["duration_ns"] for f in files)
@@ -516,18 +616,16 @@ class BagWriter:
             "custom_data": custom,
             "ros_distro": self.ros_distro,
         }
-        text = yaml.dump({"rosbag2_bagfile_information": info}, Dumper=_YAML_DUMPER, sort_keys=False,
-                         default_flow_style=False)
-        target = self.path / "metadata.yaml"
-        tmp = self.path / "metadata.yaml.tmp"
-        with open(tmp, "w", encoding="utf-8") as handle:
-            handle.write(text)
-            if self._fsync:
-                handle.flush()
-                os.fsync(handle.fileno())
-        os.replace(tmp, target)
-        if self._fsync:
-            _fsync_dir(self.path)
+        return info
+
+
+def _yaml_text(document: dict) -> str:
+    return yaml.dump(document, Dumper=_YAML_DUMPER, sort_keys=False, default_flow_style=False)
+
+
+def _string_cdr(text: str) -> bytes:
+    """CDR (little endian) of a ``std_msgs/String``."""
+    return typestore().serialize_cdr(typestore().types["std_msgs/msg/String"](data=text), "std_msgs/msg/String")
 
 
 def file_crc32(path: str | os.PathLike) -> str:

@@ -15,7 +15,7 @@ from rosbags.rosbag2 import Reader
 from tail_bags.metadata import EXPERIMENT_KEY, encode_metadata, experiment_metadata
 from tail_bags.reader import bag_info, decode_joint_states, iter_messages
 from tail_bags.testing import accel_bytes, clock_bytes, jazzy_metadata_problems, joint_state_bytes, string_bytes
-from tail_bags.writer import OPEN_DIR, BagWriter
+from tail_bags.writer import BAG_METADATA_TOPIC, OPEN_DIR, BagWriter
 from tail_common.errors import BagError
 
 PERIOD_NS = 500_000  # 2 kHz
@@ -59,6 +59,12 @@ def _per_topic(stream):
     return out
 
 
+def _recorded(got: dict, segments: int) -> dict:
+    """The messages put, from what a reader got: the writer's own metadata message (one per segment) taken out."""
+    assert len(got.pop(BAG_METADATA_TOPIC)) == segments
+    return got
+
+
 def test_round_trip_keeps_every_message_its_bytes_header_timestamps_and_order_across_segments(tmp_path):
     stream = _stream(3000)  # 1.5 s of rig time in 0.25 s segments
     # A wall clock that stands still: segments split by bag time only (exactly 6), however slow the disk is
@@ -73,18 +79,19 @@ def test_round_trip_keeps_every_message_its_bytes_header_timestamps_and_order_ac
         got = {}
         for conn, t, data in reader.messages():
             got.setdefault(conn.topic, []).append((t, bytes(data)))
-        assert reader.message_count == len(stream)
-    assert got == expected
+        assert reader.message_count == len(stream) + stats.segments
+    assert _recorded(got, stats.segments) == expected
 
     # The time-ordered stream across segments (what the player replays).
     merged = list(iter_messages(tmp_path / "bag"))
     assert [m[1] for m in merged] == sorted(m[1] for m in merged)
     assert _per_topic([(topic, None, data, t) for topic, t, data in merged]) == expected
+    assert len(list(iter_messages(tmp_path / "bag", [BAG_METADATA_TOPIC]))) == stats.segments  # (asked by name)
 
 
 def test_segments_read_with_the_independent_mcap_reader_hold_the_same_messages_and_definitions(tmp_path):
     stream = _stream(1200)
-    _write(tmp_path / "bag", stream, segment_duration_s=0.2)
+    stats = _write(tmp_path / "bag", stream, segment_duration_s=0.2)
     info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     types = {t["topic_metadata"]["name"]: t["topic_metadata"]["type"] for t in info["topics_with_message_count"]}
     got = {}
@@ -101,7 +108,7 @@ def test_segments_read_with_the_independent_mcap_reader_hold_the_same_messages_a
             summary = reader.get_summary()
             assert summary.statistics.message_count == sum(
                 f["message_count"] for f in info["files"] if f["path"] == name)
-    assert got == _per_topic(stream)
+    assert _recorded(got, stats.segments) == _per_topic(stream)
 
 
 def test_metadata_yaml_is_what_jazzy_reads_and_the_checker_can_tell(tmp_path):
@@ -197,16 +204,16 @@ def test_a_slow_disk_splits_segments_by_wall_time_and_loses_reorders_or_changes_
     # Every message takes 1 ms of (explicit) wall time to write: a 0.25 s segment of bag time stays open
     # about 1 s of wall time, so the wall-clock split closes it after 0.25 s -- more, shorter segments --
     # and every message still arrives once, in order, with its bytes (the split bounds a crash's loss).
-    import rosbags.rosbag2
+    from tail_bags.mcap_file import McapFileWriter
 
     clock = [0.0]
-    original = rosbags.rosbag2.Writer.write
+    original = McapFileWriter.write
 
     def slow_write(self, *args, **kwargs):
         clock[0] += 0.001
         return original(self, *args, **kwargs)
 
-    monkeypatch.setattr(rosbags.rosbag2.Writer, "write", slow_write)
+    monkeypatch.setattr(McapFileWriter, "write", slow_write)
     stream = _stream(3000)
     stats = _write(tmp_path / "bag", stream, segment_duration_s=0.25, clock=lambda: clock[0])
     assert (stats.received, stats.dropped, stats.written) == (len(stream), 0, len(stream))
@@ -268,9 +275,8 @@ def test_a_full_disk_is_reported_within_one_segment_and_nothing_more_is_accepted
 
 
 def test_a_damaged_segment_is_reported_corrupt_and_its_samples_as_a_gap(tmp_path):
-    # 5 kB zeroed inside one closed segment: rosbags and the mcap package read it as a shorter file without
-    # a word; the writer's CRC-32 makes the bag not complete and names the file, and the reader's sample
-    # index check gives the missing time range.
+    # 5 kB zeroed inside one closed segment: the writer's CRC-32 makes the bag not complete and names the
+    # file, read_bag leaves the file out, and the reader's sample index check gives the missing time range.
     from tail_bags.reader import read_bag
 
     bag = tmp_path / "bag"
@@ -305,17 +311,17 @@ def test_a_damaged_segment_is_reported_corrupt_and_its_samples_as_a_gap(tmp_path
 
 SLOW_CLOSING_WRITER = """
 import sys, time
-import rosbags.rosbag2
+from tail_bags.mcap_file import McapFileWriter
 from tail_bags.testing import joint_state_bytes
 from tail_bags.writer import BagWriter
-original, closes = rosbags.rosbag2.Writer.close, []
-def slow_close(self):
+original, closes = McapFileWriter.close, []
+def slow_close(self, serialized_metadata):
     closes.append(1)
     if len(closes) == 4:                                  # the fourth segment's close hangs on a slow disk
         print("closing", flush=True)
         time.sleep(60)
-    return original(self)
-rosbags.rosbag2.Writer.close = slow_close
+    return original(self, serialized_metadata)
+McapFileWriter.close = slow_close
 writer = BagWriter(sys.argv[1], segment_duration_s=0.25, clock=lambda: 0.0)
 tid = writer.add_topic("/right_tail/strain", "sensor_msgs/msg/JointState")
 for k in range(3000):

@@ -22,7 +22,7 @@ from std_srvs.srv import Trigger
 from tail_bags.reader import bag_info, iter_messages, read_bag
 from tail_bags.recorder import BagRecorderNode, message_class, node_parameters, rig_topics, spin_until_quiet
 from tail_bags.testing import EchoController, RawCapture, jazzy_metadata_problems
-from tail_bags.writer import typestore
+from tail_bags.writer import BAG_METADATA_TOPIC, typestore
 from tail_bringup.graph import InProcessGraph
 from tail_bringup.graph_spec import GraphSpec
 from tail_bringup.recorded_run import start_recorder_process, wait_for_recorder
@@ -164,9 +164,23 @@ def test_record_then_read_back_holds_every_published_message_bytes_identical_wit
         with open(file, "rb") as handle:
             for schema, channel, message in make_reader(handle).iter_messages():
                 assert schema.name == topics[channel.topic].msgtype
+                if channel.topic == BAG_METADATA_TOPIC:  # (the writer's own: the bag's custom_data)
+                    continue
                 assert "reliability: reliable" in channel.metadata["offered_qos_profiles"]
+                assert channel.metadata["topic_type_hash"] == graph_hash.get(channel.topic,
+                                                                             topics[channel.topic].type_hash)
                 independent.setdefault(channel.topic, []).append((message.log_time, bytes(message.data)))
     assert independent == recorded
+    # Each file alone (its rosbag2 record, read by the mcap package) gives the experiment's metadata back: as
+    # it stood when the file closed (node parameters arrive while recording), complete in the last file.
+    for file in data.info.files:
+        with open(file, "rb") as handle:
+            records = {m.name: m.metadata for m in make_reader(handle).iter_metadata()}
+        embedded = yaml.safe_load(records["rosbag2"]["serialized_metadata"])
+        assert embedded["ros_distro"] == "jazzy"
+        experiment = json.loads(embedded["custom_data"]["tail_testbed.experiment"])
+        assert experiment["wall_clock_start_ns"] == meta["wall_clock_start_ns"]
+    assert experiment == meta
 
 
 class _Recorder:
