@@ -135,11 +135,12 @@ def writers(bag: str, scratch: str) -> dict:
     from tail_bags.writer import BagWriter, typestore
 
     info = bag_info(bag)
-    messages = list(iter_messages(info))
+    messages = list(iter_messages(info))  # (not the writer's own metadata messages)
+    topics = sorted({topic for topic, _, _ in messages})
     raw_path, ours_path = os.path.join(scratch, "raw"), os.path.join(scratch, "ours")
     t0 = time.perf_counter()
     with Writer(raw_path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        conns = {t: writer.add_connection(t, info.topics[t].msgtype, typestore=typestore()) for t in info.topics}
+        conns = {t: writer.add_connection(t, info.topics[t].msgtype, typestore=typestore()) for t in topics}
         for topic, t_ns, data in messages:
             writer.write(conns[topic], t_ns, data)
     raw = len(messages) / (time.perf_counter() - t0)
@@ -148,7 +149,7 @@ def writers(bag: str, scratch: str) -> dict:
         path = f"{ours_path}_{compression}"
         t0 = time.perf_counter()
         ours = BagWriter(path, compression=compression)
-        ids = {t: ours.add_topic(t, info.topics[t].msgtype) for t in info.topics}
+        ids = {t: ours.add_topic(t, info.topics[t].msgtype) for t in topics}
         for topic, _, data in messages:
             ours.put(ids[topic], data)
         ours.close()

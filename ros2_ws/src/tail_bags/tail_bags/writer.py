@@ -552,8 +552,8 @@ class BagWriter:
             "wall_clock_stop_ns": self.wall_clock_stop_ns,
         }
         if with_crcs:
-            # A damaged chunk of an uncompressed MCAP file can read as a silently shorter file; the reader
-            # checks every closed segment against these.
+            # The MCAP chunk CRCs cover the chunks only, not the indexes and summary a reader trusts; the
+            # reader checks every closed segment's whole file against these.
             record["segment_crc32"] = {f["path"]: f["crc32"] for f in self._files}
         return json.dumps(record, sort_keys=True)
 

@@ -92,7 +92,7 @@ class Recording:
     duration_s : rig time to run (the plant's ``duration_s``)
     processes : each node in its own process (the installed executables), else all in one executor
     collect : also run a live SampleCollector, handed to ``record_run``'s ``stop``
-    recorder : recorder settings other than the bag path (``segment_duration_s``, ...), checked
+    recorder : recorder settings other than the bag path (``segment_duration_s``, ``compression``, ...), checked
     experiment : a document stored in the metadata (in-process); across processes use ``experiment_file``
     experiment_file : a YAML file the recorder stores in the metadata
     log_dir : folder for the processes' logs (None: no logs)

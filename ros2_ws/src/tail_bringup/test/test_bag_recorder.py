@@ -25,7 +25,7 @@ from tail_bags.testing import EchoController, RawCapture, jazzy_metadata_problem
 from tail_bags.writer import BAG_METADATA_TOPIC, typestore
 from tail_bringup.graph import InProcessGraph
 from tail_bringup.graph_spec import GraphSpec
-from tail_bringup.recorded_run import start_recorder_process, wait_for_recorder
+from tail_bringup.recorded_run import Recording, record_run, start_recorder_process, wait_for_recorder
 from tail_common.parameters import TAILS, load_plant_parameters
 from tail_common.ros.node_main import make_executor
 from tail_common.topics import SEGMENTS_TOPIC
@@ -181,6 +181,31 @@ def test_record_then_read_back_holds_every_published_message_bytes_identical_wit
         experiment = json.loads(embedded["custom_data"]["tail_testbed.experiment"])
         assert experiment["wall_clock_start_ns"] == meta["wall_clock_start_ns"]
     assert experiment == meta
+
+
+def test_a_zstd_recording_through_the_recording_api_compresses_every_chunk_and_reads_back_the_plants_samples(
+        program_file, ros_domain, tmp_path):
+    duration = 0.5
+    spec = GraphSpec.from_parameters({"wait_for_controllers": "none"}, {"program_file": str(program_file)},
+                                     {t: None for t in TAILS})
+    recording = Recording(tmp_path / "bag", duration, recorder={"compression": "zstd", "segment_duration_s": 0.25})
+    run = record_run(spec, recording, domain_id=ros_domain)
+    assert run.fault is None and run.stats.dropped == 0
+    data = read_bag(tmp_path / "bag")
+    ref = simulate(load_plant_parameters(), RigConfig(seed=0), load_program(program_file), duration)
+    assert np.array_equal(data.t_ns, np.arange(1000) * 500_000) and np.array_equal(data.strain_ue, ref.strain_ue)
+    assert data.info.recording["compression"] == "zstd"
+    assert data.metadata["nodes"]["/bag_recorder"]["parameters"]["compression"] == "zstd"
+    recorded = _bag_per_topic(tmp_path / "bag")
+    independent = {}
+    for file in data.info.files:  # the independent reader: zstd chunks, the same messages
+        with open(file, "rb") as handle:
+            reader = make_reader(handle)
+            assert {c.compression for c in reader.get_summary().chunk_indexes} == {"zstd"}
+            for _, channel, message in reader.iter_messages(log_time_order=False):
+                if channel.topic != BAG_METADATA_TOPIC:
+                    independent.setdefault(channel.topic, []).append((message.log_time, bytes(message.data)))
+    assert {t: sorted(v) for t, v in independent.items()} == {t: sorted(v) for t, v in recorded.items()}
 
 
 class _Recorder:
