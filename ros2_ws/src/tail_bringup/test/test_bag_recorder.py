@@ -22,10 +22,10 @@ from std_srvs.srv import Trigger
 from tail_bags.reader import bag_info, iter_messages, read_bag
 from tail_bags.recorder import BagRecorderNode, message_class, node_parameters, rig_topics, spin_until_quiet
 from tail_bags.testing import EchoController, RawCapture, jazzy_metadata_problems
-from tail_bags.writer import typestore
+from tail_bags.writer import BAG_METADATA_TOPIC, typestore
 from tail_bringup.graph import InProcessGraph
 from tail_bringup.graph_spec import GraphSpec
-from tail_bringup.recorded_run import start_recorder_process, wait_for_recorder
+from tail_bringup.recorded_run import Recording, record_run, start_recorder_process, wait_for_recorder
 from tail_common.parameters import TAILS, load_plant_parameters
 from tail_common.ros.node_main import make_executor
 from tail_common.topics import SEGMENTS_TOPIC
@@ -164,9 +164,48 @@ def test_record_then_read_back_holds_every_published_message_bytes_identical_wit
         with open(file, "rb") as handle:
             for schema, channel, message in make_reader(handle).iter_messages():
                 assert schema.name == topics[channel.topic].msgtype
+                if channel.topic == BAG_METADATA_TOPIC:  # (the writer's own: the bag's custom_data)
+                    continue
                 assert "reliability: reliable" in channel.metadata["offered_qos_profiles"]
+                assert channel.metadata["topic_type_hash"] == graph_hash.get(channel.topic,
+                                                                             topics[channel.topic].type_hash)
                 independent.setdefault(channel.topic, []).append((message.log_time, bytes(message.data)))
     assert independent == recorded
+    # Each file alone (its rosbag2 record, read by the mcap package) gives the experiment's metadata back: as
+    # it stood when the file closed (node parameters arrive while recording), complete in the last file.
+    for file in data.info.files:
+        with open(file, "rb") as handle:
+            records = {m.name: m.metadata for m in make_reader(handle).iter_metadata()}
+        embedded = yaml.safe_load(records["rosbag2"]["serialized_metadata"])
+        assert embedded["ros_distro"] == "jazzy"
+        experiment = json.loads(embedded["custom_data"]["tail_testbed.experiment"])
+        assert experiment["wall_clock_start_ns"] == meta["wall_clock_start_ns"]
+    assert experiment == meta
+
+
+def test_a_zstd_recording_through_the_recording_api_compresses_every_chunk_and_reads_back_the_plants_samples(
+        program_file, ros_domain, tmp_path):
+    duration = 0.5
+    spec = GraphSpec.from_parameters({"wait_for_controllers": "none"}, {"program_file": str(program_file)},
+                                     {t: None for t in TAILS})
+    recording = Recording(tmp_path / "bag", duration, recorder={"compression": "zstd", "segment_duration_s": 0.25})
+    run = record_run(spec, recording, domain_id=ros_domain)
+    assert run.fault is None and run.stats.dropped == 0
+    data = read_bag(tmp_path / "bag")
+    ref = simulate(load_plant_parameters(), RigConfig(seed=0), load_program(program_file), duration)
+    assert np.array_equal(data.t_ns, np.arange(1000) * 500_000) and np.array_equal(data.strain_ue, ref.strain_ue)
+    assert data.info.recording["compression"] == "zstd"
+    assert data.metadata["nodes"]["/bag_recorder"]["parameters"]["compression"] == "zstd"
+    recorded = _bag_per_topic(tmp_path / "bag")
+    independent = {}
+    for file in data.info.files:  # the independent reader: zstd chunks, the same messages
+        with open(file, "rb") as handle:
+            reader = make_reader(handle)
+            assert {c.compression for c in reader.get_summary().chunk_indexes} == {"zstd"}
+            for _, channel, message in reader.iter_messages(log_time_order=False):
+                if channel.topic != BAG_METADATA_TOPIC:
+                    independent.setdefault(channel.topic, []).append((message.log_time, bytes(message.data)))
+    assert {t: sorted(v) for t, v in independent.items()} == {t: sorted(v) for t, v in recorded.items()}
 
 
 class _Recorder:
