@@ -234,13 +234,18 @@ signal.signal(signal.SIGXFSZ, signal.SIG_IGN)          # a write beyond the limi
 resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))  # (per file: one segment)
 writer = BagWriter(sys.argv[1], segment_duration_s=0.25, clock=lambda: 0.0)
 tid = writer.add_topic("/right_tail/strain", "sensor_msgs/msg/JointState")
-for segment in range(20):                               # 0.25 s of rig time (500 samples) at a time
-    frame = "x" * (300 if segment >= 2 else 0)          # from the third segment on, too much for the disk
-    accepted = [writer.put(tid, joint_state_bytes("right", k * 500000, float(k), 0.0, frame))
-                for k in range(500 * segment, 500 * (segment + 1))]
+def wait_idle():                                        # the writer thread has written all it was handed
     deadline = time.monotonic() + 30
     while writer.error is None and (writer.queue_depth or writer.closing) and time.monotonic() < deadline:
         time.sleep(0.001)
+for segment in range(20):                               # 0.25 s of rig time (500 samples) at a time
+    frame = "x" * (300 if segment >= 2 else 0)          # from the third segment on, too much for the disk
+    accepted = []
+    for k in range(500 * segment, 500 * (segment + 1)):
+        accepted.append(writer.put(tid, joint_state_bytes("right", k * 500000, float(k), 0.0, frame)))
+        if k == 500 * segment:
+            wait_idle()  # the first message past a segment's end closes it: the close is over before the next put
+    wait_idle()
     if writer.error is not None:
         print(segment, sum(accepted), writer.put(tid, b"x" * 100), writer.stats().segments, flush=True)
         break
@@ -264,9 +269,9 @@ def test_a_full_disk_is_reported_within_one_segment_and_nothing_more_is_accepted
     segment, accepted, later, closed = report.split()
     closed_ok = int(closed)
     # A segment is closed (written out) when the first message past its end arrives: the failure of segment
-    # 2 is known within the next segment (3), before any further one was handed over; from then on nothing
-    # is accepted.
-    assert closed_ok == 2 and int(segment) == closed_ok + 1 and int(accepted) == 500 and later == "False"
+    # 2 is known once that message (segment 3's first, accepted before the failure was known) has closed it;
+    # from then on nothing is accepted. (The writer script waits for each close: no race with its thread.)
+    assert closed_ok == 2 and int(segment) == closed_ok + 1 and int(accepted) == 1 and later == "False"
     assert closing.startswith("BagError") and "writing failed" in closing and "File too large" in closing
     info = bag_info(tmp_path / "bag")
     assert not info.complete and len(info.files) == closed_ok and not info.corrupt_files
