@@ -2,8 +2,10 @@
 
 For each case below, the full ODE's diagram (harmonic balance + Floquet, seeded by the first-order one)
 is traced, and on every stable run of every branch ``per_stable_run`` points are integrated (both ends of
-the run -- the stable points nearest the bifurcations at which the perturbation still decays within the
-integration time -- and evenly spaced ones between), plus the most unstable point of every unstable run
+the run -- the stable points nearest the bifurcations, by bisection between continuation points, at which the
+perturbation still decays within the integration time and that are at least 1 mHz from the bifurcation -- and
+ones evenly spaced in arclength between, so a short run gets as many as a long one), plus the most unstable
+point of every unstable run
 (:mod:`tail_analysis.ode_validation`). Each starts on the periodic solution with a 0.2 % seeded
 perturbation; a stable point must come back within 0.5 % in amplitude, an unstable one must leave.
 
@@ -14,6 +16,7 @@ a quarter of an hour on a quiet 2-core machine).
 from __future__ import annotations
 
 import argparse
+import collections
 import csv
 import pathlib
 import time
@@ -56,23 +59,24 @@ def main() -> None:
     plant = load_plant_parameters()
     settings = ValidationSettings()
     rows = []
-    print("| case | window | stable runs | points (stable / unstable) | nearest to a bifurcation | "
-          "largest difference, stable points | stability agreeing |")
-    print("|---|---|---|---|---|---|---|")
+    print("| case | window | stable runs | points (stable / unstable) | fewest on a stable run | "
+          "nearest to a bifurcation | largest difference, stable points | stability agreeing | wall |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for case, window in CASES:
         t0 = time.perf_counter()
         theory = trace_diagram(ModulationSystem(plant, case), "frequency_hz", window)
         ode = trace_ode_diagram(plant, case, "frequency_hz", window, theory=theory)
         points = integrate_points(ode, check_points(ode, settings), settings)
         stable = [q for q in points if q.stable]
-        runs = len({(q.branch, q.stable) for q in stable})
+        per_run = collections.Counter((q.branch, q.run) for q in stable)
         worst = max((q.relative_difference for q in stable), default=float("nan"))
         nearest = min((q.distance_to_bifurcation for q in stable), default=float("nan"))
         agree = sum(bool(q.agrees) for q in points)
-        print(f"| {_label(case)} | {window[0]:g}-{window[1]:g} Hz | {runs} | {len(stable)} / {len(points) - len(stable)} "
-              f"| {1e3 * nearest:.1f} mHz | {100 * worst:.3f} % | {agree}/{len(points)} |", flush=True)
+        print(f"| {_label(case)} | {window[0]:g}-{window[1]:g} Hz | {len(per_run)} | {len(stable)} / "
+              f"{len(points) - len(stable)} | {min(per_run.values(), default=0)} | {1e3 * nearest:.1f} mHz | "
+              f"{100 * worst:.3f} % | {agree}/{len(points)} | {time.perf_counter() - t0:.0f} s |", flush=True)
         for q in points:
-            rows.append([_label(case), q.branch, f"{q.parameter:.6f}", int(q.stable), f"{q.rate_per_s:.4g}",
+            rows.append([_label(case), q.branch, q.run, f"{q.parameter:.6f}", int(q.stable), f"{q.rate_per_s:.4g}",
                          f"{q.distance_to_bifurcation:.6g}", f"{q.duration_s:.0f}",
                          *(f"{a:.6g}" for a in q.amplitudes_ue[:2]), *(f"{a:.6g}" for a in q.simulated_ue[:2]),
                          f"{q.relative_difference:.3e}", int(q.escaped), int(bool(q.agrees)),
@@ -81,7 +85,7 @@ def main() -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     with open(out, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["case", "branch", "frequency_hz", "stable", "rate_per_s", "distance_to_bifurcation_hz",
+        w.writerow(["case", "branch", "run", "frequency_hz", "stable", "rate_per_s", "distance_to_bifurcation_hz",
                     "duration_s", "hb_right_ue", "hb_left_ue", "sim_right_ue", "sim_left_ue", "relative_difference",
                     "escaped", "agrees", "case_wall_s"])
         w.writerows(rows)

@@ -103,6 +103,9 @@ class BranchDiscrepancy:
     stable_matched: int
     at_parameter_stable: float = math.nan   # where the largest difference on the stable part is
     max_relative_stable_large: float = math.nan  # on stable points at >= 20 % of the branch's largest amplitude
+    #: stable theory points whose nearest ODE response is unstable (Floquet): there the first-order
+    #: response has no stable counterpart in the ODE, and the difference is to another kind of solution
+    stable_without_stable_counterpart: int = 0
 
 
 def ode_continuation_settings(settings: ContinuationSettings, ode: OdeSettings) -> ContinuationSettings:
@@ -228,7 +231,9 @@ def theory_discrepancy(theory: Diagram, ode: Diagram, max_points_per_branch: int
     Up to ``max_points_per_branch`` points of each theory branch (evenly along it, amplitudes above 1 ue) are
     compared with the ODE's response *nearest* in tail amplitudes among all its responses at the same parameter
     value (every branch of the ODE diagram crossing it, the trivial one included; the chosen state corrected by
-    Newton at that value). Where the ODE's nearest response is the trivial one the difference is 100 %.
+    Newton at that value). Where the ODE's nearest response is the trivial one the difference is 100 %. At a
+    stable theory point the matched ODE response's Floquet stability is computed too: where it is unstable, the
+    first-order response has no stable counterpart there (counted in ``stable_without_stable_counterpart``).
     """
     hb = ode.system
     name = ode.parameter_name
@@ -240,6 +245,7 @@ def theory_discrepancy(theory: Diagram, ode: Diagram, max_points_per_branch: int
             continue
         rows = rows[np.unique(np.linspace(0, rows.size - 1, min(rows.size, max_points_per_branch)).astype(int))]
         rel, rel_stable, where, where_stable, large, matched, stable_matched = [], [], [], [], [], 0, 0
+        without = 0
         peak = float(b.amplitudes_ue[:, :n_t].max())
         for k in rows:
             value = float(b.parameter[k])
@@ -261,6 +267,8 @@ def theory_discrepancy(theory: Diagram, ode: Diagram, max_points_per_branch: int
             where.append(value)
             if b.stable[k]:
                 stable_matched += 1
+                exps = s.stability_eigenvalues(x).real
+                without += int(not (np.isfinite(exps).all() and (exps < 0).all()))
                 rel_stable.append(d)
                 where_stable.append(value)
                 if a_th.max() >= 0.2 * peak:
@@ -271,7 +279,7 @@ def theory_discrepancy(theory: Diagram, ode: Diagram, max_points_per_branch: int
             out.append(BranchDiscrepancy(b.id, int(rows.size), matched, rel[i],
                                          rel_stable[j] if j is not None else math.nan, where[i], stable_matched,
                                          where_stable[j] if j is not None else math.nan,
-                                         max(large) if large else math.nan))
+                                         max(large) if large else math.nan, without))
         else:
             out.append(BranchDiscrepancy(b.id, int(rows.size), 0, math.nan, math.nan, math.nan, 0))
     return out

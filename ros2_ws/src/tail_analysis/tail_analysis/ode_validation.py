@@ -1,10 +1,13 @@
 """Full-ODE continuation against long-time integration of the same ODE: amplitudes and stability.
 
 For a full-ODE diagram (:func:`~tail_analysis.ode_continuation.trace_ode_diagram`),
-:func:`check_points` picks points on every stable run of every branch -- the two ends of the run
-(the stable point nearest each bifurcation at which the response still settles within the
-integration time: its slowest Floquet exponent is at least ``min_rate_per_s``) and evenly spaced
-ones between -- and on unstable runs (where the fastest exponent is at least ``min_rate_per_s``).
+:func:`check_points` picks ``per_stable_run`` points on every stable run of every branch -- the two ends of
+the run (the stable point nearest each bifurcation, found by bisection between the continuation's points, at
+which the response still settles within the integration time: its slowest Floquet exponent is at least
+``min_rate_per_s``, and at least ``min_distance`` from the bifurcation) and ones evenly spaced in arclength
+between, interpolated between continuation points and solved by Newton, so a short run gets as many as a long
+one -- and the most unstable point of every unstable run (where the fastest exponent is at least
+``min_rate_per_s``).
 :func:`integrate_points` starts the batch RK4 engine (``tail_model.integrator.integrate``) on each
 periodic solution with a seeded relative perturbation, integrates long enough for the perturbation to
 decay (or grow) by ``decades`` decades at the point's own Floquet rate (capped), and compares the
@@ -75,6 +78,7 @@ class CheckPoint:
     stable: bool                      # Floquet
     rate_per_s: float                 # slowest decay rate (stable) or fastest growth rate (unstable)
     distance_to_bifurcation: float    # parameter distance to the nearest bifurcation of the diagram
+    run: int = 0                      # the run of its branch it was picked on: index of the run's first point
     duration_s: float = 0.0
     simulated_ue: np.ndarray | None = None
     relative_difference: float = math.nan   # largest over the tails of |a_sim - a_hb| / a_hb (tails >= 5 % of
@@ -92,10 +96,91 @@ def _runs(flags: np.ndarray) -> list:
     return [(int(a), int(b)) for a, b in zip(starts, stops)]
 
 
+def _solved(diagram: Diagram, value: float, x0: np.ndarray):
+    """The periodic solution at ``value`` from ``x0``: (x, real parts of its Floquet exponents, amplitudes) or None."""
+    s = diagram.system.at(diagram.parameter_name, value)
+    try:
+        x = newton(s.rhs, s.jacobian, x0, tol=1e-12, scale=max(1.0, np.abs(x0).max()))
+    except ConvergenceError:
+        return None
+    exps = s.stability_eigenvalues(x).real
+    return (x, exps, s.amplitudes(x)) if np.isfinite(exps).all() else None
+
+
+def _distance(bifurcations: np.ndarray, value: float) -> float:
+    return float(np.abs(bifurcations - value).min()) if bifurcations.size else math.inf
+
+
+def _acceptable(solved, value: float, stable: bool, settings: ValidationSettings, n_t: int,
+                bifurcations: np.ndarray) -> bool:
+    """A solved point of the stability asked for, above the amplitude and rate limits, not too near a bifurcation."""
+    if solved is None:
+        return False
+    _, exps, amps = solved
+    return bool((exps < 0).all() == stable and amps[:n_t].max() >= settings.min_amplitude_ue
+                and abs(exps.max()) >= settings.min_rate_per_s
+                and _distance(bifurcations, value) >= settings.min_distance)
+
+
+def _run_end(diagram: Diagram, b, inside: int, outside: int, settings: ValidationSettings, n_t: int,
+             bifurcations: np.ndarray, steps: int = 6) -> tuple:
+    """The acceptable stable point nearest the bifurcation between rows ``inside`` (acceptable) and ``outside``.
+
+    Bisection on the segment between the two continuation points (``steps`` halvings, each a Newton solve at the
+    interpolated parameter from the interpolated state), so that a run's end is as near its bifurcation as the
+    rate and amplitude limits allow, not only as near as the continuation's last point before it. Returns
+    (parameter, state, amplitudes).
+    """
+    best = (float(b.parameter[inside]), b.x[inside], b.amplitudes_ue[inside])
+    good, bad = 0.0, 1.0
+    for _ in range(steps):
+        t = 0.5 * (good + bad)
+        value = float((1.0 - t) * b.parameter[inside] + t * b.parameter[outside])
+        solved = _solved(diagram, value, (1.0 - t) * b.x[inside] + t * b.x[outside])
+        if _acceptable(solved, value, True, settings, n_t, bifurcations):
+            good, best = t, (value, solved[0], solved[2])
+        else:
+            bad = t
+    return best
+
+
+def _run_points(diagram: Diagram, b, rows: np.ndarray, count: int, settings: ValidationSettings, n_t: int,
+                bifurcations: np.ndarray) -> list:
+    """``count`` (parameter, start state) pairs along the acceptable rows of one stable run, evenly in arclength.
+
+    The two ends are moved towards the run's bifurcations (:func:`_run_end`); between them the points are evenly
+    spaced in the arclength of (parameter / range, tail amplitudes / 100 ue) along the path through the ends and
+    the continuation points, each interpolated linearly between its two bracketing nodes (a Newton start) -- so a
+    short run with fewer continuation points than ``count`` still gets ``count`` points.
+    """
+    first, last = int(rows[0]), int(rows[-1])
+    nodes = [(float(b.parameter[k]), b.x[k], b.amplitudes_ue[k]) for k in range(first, last + 1)]
+    if first > 0:
+        nodes.insert(0, _run_end(diagram, b, first, first - 1, settings, n_t, bifurcations))
+    if last + 1 < len(b.parameter):
+        nodes.append(_run_end(diagram, b, last, last + 1, settings, n_t, bifurcations))
+    span = diagram.parameter_range[1] - diagram.parameter_range[0]
+    coords = np.array([np.concatenate([[value / span], amps[:n_t] / 100.0]) for value, _, amps in nodes])
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(coords, axis=0), axis=1))])
+    if arc[-1] == 0.0:
+        return [nodes[0][:2]]
+    out = []
+    for target in np.linspace(0.0, arc[-1], count):
+        j = int(np.clip(np.searchsorted(arc, target, side="right") - 1, 0, len(nodes) - 2))
+        t = float(np.clip((target - arc[j]) / (arc[j + 1] - arc[j]), 0.0, 1.0)) if arc[j + 1] > arc[j] else 0.0
+        (v0, x0, _), (v1, x1, _) = nodes[j], nodes[j + 1]
+        out.append(((1.0 - t) * v0 + t * v1, (1.0 - t) * x0 + t * x1))
+    return out
+
+
 def check_points(diagram: Diagram, settings: ValidationSettings = ValidationSettings()) -> list:
-    """Points to integrate on every stable (and unstable) run of every branch (module docstring)."""
-    hb = diagram.system
-    n_t = len(hb.tails)
+    """Points to integrate on every stable (and unstable) run of every branch (module docstring).
+
+    Every stable run with an acceptable continuation point gets ``per_stable_run`` points (:func:`_run_points`),
+    whatever its number of continuation points; a point whose Newton solve fails or lands outside the limits
+    (stability, amplitude, rate, ``min_distance``) is dropped.
+    """
+    n_t = len(diagram.system.tails)
     bifurcations = np.array([sp.parameter for sp in diagram.bifurcations()] + [
         tb.parameter for tb in diagram.trivial_boundaries])
     out = []
@@ -105,27 +190,23 @@ def check_points(diagram: Diagram, settings: ValidationSettings = ValidationSett
         for lo, hi in _runs(b.stable):
             stable = bool(b.stable[lo])
             rows = np.arange(lo, hi)
-            ok = rows[(amp[rows] >= settings.min_amplitude_ue) & (np.abs(rate[rows]) >= settings.min_rate_per_s)]
-            if ok.size == 0:
-                continue
+            ok = rows[(amp[rows] >= settings.min_amplitude_ue) & (np.abs(rate[rows]) >= settings.min_rate_per_s)
+                      & (np.abs(b.parameter[rows, None] - bifurcations[None, :]).min(axis=1, initial=math.inf)
+                         >= settings.min_distance)]
             count = settings.per_stable_run if stable else settings.per_unstable_run
-            if count == 0:
+            if ok.size == 0 or count == 0:
                 continue
-            picks = np.unique(ok[np.linspace(0, ok.size - 1, min(count, ok.size)).astype(int)]) if stable else \
-                ok[[int(np.argmax(rate[ok]))]]
-            for k in picks:
-                value = float(b.parameter[k])
-                s = hb.at(diagram.parameter_name, value)
-                try:
-                    x = newton(s.rhs, s.jacobian, b.x[k], tol=1e-12, scale=max(1.0, np.abs(b.x[k]).max()))
-                except ConvergenceError:
-                    continue
-                exps = s.stability_eigenvalues(x).real
-                dist = float(np.abs(bifurcations - value).min()) if bifurcations.size else math.inf
-                if dist < settings.min_distance:
-                    continue
-                out.append(CheckPoint(b.id, value, x, s.amplitudes(x), bool((exps < 0).all()),
-                                      float(abs(exps.max())), dist))
+            if stable:
+                starts = _run_points(diagram, b, ok, count, settings, n_t, bifurcations)
+            else:
+                k = int(ok[np.argmax(rate[ok])])
+                starts = [(float(b.parameter[k]), b.x[k])]
+            for value, x0 in starts:
+                solved = _solved(diagram, value, x0)
+                if _acceptable(solved, value, stable, settings, n_t, bifurcations):
+                    x, exps, amps = solved
+                    out.append(CheckPoint(b.id, value, x, amps, stable, float(abs(exps.max())),
+                                          _distance(bifurcations, value), lo))
     return out
 
 

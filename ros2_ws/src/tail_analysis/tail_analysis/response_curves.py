@@ -377,14 +377,14 @@ def write_ode_outputs(theory: Sequence[Diagram], ode: Sequence[Diagram], labels:
         w = csv.writer(fh)
         w.writerow(["curve", "theory_branch", "points", "matched", "stable_matched", "max_relative_difference",
                     f"at_{par}", "max_relative_difference_stable", f"stable_at_{par}",
-                    "max_relative_difference_stable_above_20_percent_of_peak"])
+                    "max_relative_difference_stable_above_20_percent_of_peak", "stable_without_stable_counterpart"])
         for th, d, lab in zip(theory, ode, labels):
             rows = theory_discrepancy(th, d)
             tables[lab] = rows
             for r in rows:
                 w.writerow([lab, r.branch, r.points, r.matched, r.stable_matched, f"{r.max_relative:.6g}",
                             f"{r.at_parameter:.8g}", f"{r.max_relative_stable:.6g}", f"{r.at_parameter_stable:.8g}",
-                            f"{r.max_relative_stable_large:.6g}"])
+                            f"{r.max_relative_stable_large:.6g}", r.stable_without_stable_counterpart])
     return paths, tables
 
 

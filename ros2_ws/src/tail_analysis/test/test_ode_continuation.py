@@ -4,6 +4,7 @@ Trivial-solution boundaries against DOP853 Floquet, stable points against long i
 discrepancy against an exact linear case.
 """
 
+import functools
 import math
 
 import numpy as np
@@ -11,13 +12,15 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
+from tail_analysis.closed_loop import CaseBatch, state_from_modulation
 from tail_analysis.continuation import ContinuationSettings, trace_diagram
 from tail_analysis.harmonic_balance import HarmonicBalanceSystem
 from tail_analysis.modulation import CaseConfig, ModulationSystem
 from tail_analysis.ode_continuation import theory_discrepancy, trace_ode_diagram, trivial_instability_boundaries
 from tail_analysis.ode_validation import ValidationSettings, check_points, integrate_points
 from tail_common.parameters import load_plant_parameters
-from tail_model.model import ModelCoefficients
+from tail_model.integrator import integrate
+from tail_model.model import ModelCoefficients, escape_limits_ue
 
 
 PLANT = load_plant_parameters()
@@ -98,31 +101,57 @@ def test_complex_pair_and_harmonic_tongues_of_the_trivial_solution_agree_with_do
         assert (abs(crossing.imag) > 1e-3) == (b.kind == "neimark_sacker")
 
 
-def _validated(case, window, **settings):
+@functools.lru_cache(maxsize=4)
+def _ode_diagram(case, window):
     theory = trace_diagram(ModulationSystem(PLANT, case), "frequency_hz", window)
-    ode = trace_ode_diagram(PLANT, case, "frequency_hz", window, theory=theory)
+    return trace_ode_diagram(PLANT, case, "frequency_hz", window, theory=theory)
+
+
+def _validated(case, window, **settings):
+    ode = _ode_diagram(case, window)
     v = ValidationSettings(**settings)
     return integrate_points(ode, check_points(ode, v), v)
 
 
-def test_stable_periodic_responses_agree_with_long_time_integration_primary_with_feedback():
-    # Linear velocity feedback damps transients fast: five points along the single stable branch, both ends included.
-    points = _validated(CaseConfig(case="primary_linear", amplitude_g=3.3, frequency_hz=9.2, gain=5.0), (8.8, 9.8),
-                        min_duration_s=5.0)
-    assert len(points) == 5 and all(p.stable for p in points)
-    assert all(p.relative_difference < 0.005 and p.agrees for p in points)
+def test_a_stable_run_gets_its_points_however_few_continuation_points_it_has():
+    # Ask for more points than the run has continuation points: each is a periodic solution at its own
+    # parameter (residual zero), stable, in order along the run and spread over it.
+    ode = _ode_diagram(CaseConfig(case="primary_linear", amplitude_g=3.3, frequency_hz=9.2, gain=5.0), (8.8, 9.8))
+    (branch,) = [b for b in ode.branches if b.stable.all()]
+    count = len(branch.parameter) + 4
+    points = check_points(ode, ValidationSettings(per_stable_run=count))
+    assert len(points) == count and all(p.stable and p.branch == branch.id for p in points)
+    values = np.array([p.parameter for p in points])
+    assert (np.diff(values) > 0).all() or (np.diff(values) < 0).all()
+    assert np.ptp(values) > 0.9 * np.ptp(branch.parameter)
+    for p in points:
+        s = ode.system.at("frequency_hz", p.parameter)
+        assert np.abs(s.rhs(p.x)).max() < 1e-8 * max(1.0, np.abs(p.x).max())
 
 
-def test_parametric_stable_and_unstable_responses_agree_with_integration():
-    # 3.2 g, open loop, 16-21 Hz: the stable out-of-phase branch down to where it leaves the window and unstable ones.
-    points = _validated(PARAMETRIC, (16.0, 21.0), min_rate_per_s=0.5, per_stable_run=3, min_duration_s=5.0,
-                        max_duration_s=10.0)
-    stable = [p for p in points if p.stable]
-    unstable = [p for p in points if not p.stable]
-    assert len(stable) >= 3 and len(unstable) >= 2
-    assert all(p.agrees for p in points), [(p.parameter, p.stable, p.relative_difference, p.decay_ratio)
-                                           for p in points if not p.agrees]
-    assert max(p.relative_difference for p in stable) < 0.005
+def test_stable_runs_are_checked_up_to_their_bifurcations():
+    # 3.2 g, 16-21 Hz: five points on every stable run, and each run's two ends at a limit of the check -- the
+    # window edge, the slowest decay rate accepted, or the closest distance to a bifurcation -- not merely at
+    # the continuation point nearest it.
+    v = ValidationSettings(min_rate_per_s=0.5)
+    ode = _ode_diagram(PARAMETRIC, (16.0, 21.0))
+    by_branch = {}
+    for p in check_points(ode, v):
+        if p.stable:
+            by_branch.setdefault(p.branch, []).append(p)
+    assert len(by_branch) >= 3 and all(len(run) == v.per_stable_run for run in by_branch.values())
+    at_rate = at_distance = 0
+    for run in by_branch.values():
+        for end in (run[0], run[-1]):
+            if min(abs(end.parameter - edge) for edge in ode.parameter_range) < 1e-9:
+                continue
+            rate_limited = end.rate_per_s < 1.05 * v.min_rate_per_s
+            distance_limited = end.distance_to_bifurcation < 1.1 * v.min_distance
+            assert rate_limited or distance_limited, (end.branch, end.parameter, end.rate_per_s,
+                                                      end.distance_to_bifurcation)
+            at_rate += rate_limited
+            at_distance += distance_limited
+    assert at_rate >= 1 and at_distance >= 1
 
 
 def test_theory_discrepancy_of_a_linear_plant_is_the_first_order_error_of_its_exact_response():
@@ -150,6 +179,30 @@ def test_theory_discrepancy_of_a_linear_plant_is_the_first_order_error_of_its_ex
     assert row.max_relative == pytest.approx(worst, rel=1e-6)
 
 
+def test_saturation_at_3_3_g_first_order_stable_branch_has_no_stable_counterpart_in_the_ode():
+    # Fig 7.1 (c) near the window's 10.5 Hz edge: first order has a stable saturated response (tails ~3 ue,
+    # filters ~16 ue). The full ODE has none there: the discrepancy reports every stable theory point as matched
+    # to an unstable ODE response, and, independently, the plant ODE integrated from the first-order state leaves
+    # the potential well within half a second (the filters' u_f^2 feedback deflects the tails statically, which
+    # softens the filters' stiffness w_f^2 - 4 w_f u_tail: a second-order effect first order drops).
+    case = CaseConfig(case="primary_saturation", amplitude_g=3.3, frequency_hz=10.4, gain=1.0,
+                      absorber_damping_ratio=0.2)
+    theory = trace_diagram(ModulationSystem(PLANT, case), "frequency_hz", (10.2, 10.5))
+    ode = trace_ode_diagram(PLANT, case, "frequency_hz", (10.2, 10.5), theory=theory)
+    rows = [r for r in theory_discrepancy(theory, ode) if r.stable_matched]
+    assert rows and all(r.stable_without_stable_counterpart == r.stable_matched for r in rows)
+    (branch,) = [b for b in theory.branches if b.id == rows[0].branch]
+    k = int(np.argmin(np.abs(branch.parameter - 10.4)))
+    assert branch.stable[k] and branch.amplitudes_ue[k, 2:].min() > 1.0  # saturated: the filters respond
+    at = case.with_parameter("frequency_hz", float(branch.parameter[k]))
+    batch = CaseBatch(PLANT, [at])
+    state = state_from_modulation(ModulationSystem(PLANT, at), branch.x[k])
+    tr = integrate(ModelCoefficients.from_parameters(PLANT), tuple(np.array([v]) for v in state), 0.0, 0.5, 0.0005,
+                   batch.forcing, record_every=10, feedback=batch.feedback,
+                   escape_limits_ue=escape_limits_ue(PLANT, 1.25))
+    assert tr.escaped[0]
+
+
 def test_response_curves_draws_theory_and_ode_and_reports_the_discrepancy_per_branch(tmp_path, capsys):
     from tail_analysis.cli.response_curves import main_curves
 
@@ -164,6 +217,7 @@ def test_response_curves_draws_theory_and_ode_and_reports_the_discrepancy_per_br
     assert ode_rows[0].startswith("curve,branch,frequency_hz,right_amplitude_ue") and len(ode_rows) > 10
     (row,) = (o / "q_discrepancy.csv").read_text().splitlines()[1:]
     worst = float(row.split(",")[5])
+    assert row.split(",")[-1] == "0"  # every stable first-order point has a stable ODE counterpart
     # Linear feedback at 1 g, near resonance: first order within a few per cent of the exact periodic response.
     assert 0.0 < worst < 0.05
     assert (o / "q.png").stat().st_size > 10_000

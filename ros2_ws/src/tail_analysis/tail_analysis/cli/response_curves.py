@@ -107,6 +107,9 @@ def _curves_body(plant, preset, out, args):
             stable = (f"{100 * r.max_relative_stable:.2f} % on its stable part (at {r.at_parameter_stable:.5g}; "
                       f"{100 * r.max_relative_stable_large:.2f} % where above 20 % of its peak)" if r.stable_matched
                       else "no stable part")
+            if r.stable_without_stable_counterpart:
+                stable += (f"; at {r.stable_without_stable_counterpart} of its {r.stable_matched} stable points the "
+                           "ODE's nearest response is unstable (no stable counterpart)")
             yield (f"  first order vs ODE, branch {r.branch}: largest difference {100 * r.max_relative:.2f} % "
                    f"(at {preset.parameter} = {r.at_parameter:.5g}), {stable}; {r.matched}/{r.points} points matched")
     yield from notes
