@@ -9,10 +9,11 @@ branch. The script
    of each tail, stability;
 2. confirms one orbit by direct integration of the modulation equations (DOP853 from a point of the orbit, 20
    periods): the orbit closes and keeps its envelope;
-3. locates the full ODE's Neimark-Sacker point on the same (saturated) branch of periodic responses (harmonic balance,
-   Floquet; :mod:`tail_analysis.ode_continuation`), and integrates the full ODE at the frequency of the stable
-   first-order orbit nearest ``--check-hz`` from that branch's periodic response there: its quasi-periodic response's
-   amplitude envelope (Hilbert envelope of each tail's strain) and modulation period against the first-order orbit's.
+3. locates the full ODE's Neimark-Sacker points on the same (saturated) branch of periodic responses (harmonic
+   balance, Floquet; :mod:`tail_analysis.ode_continuation`), and integrates the plant ODE at the frequency of the
+   stable first-order orbit nearest ``--check-hz``, started from that orbit's point: over the second half, each
+   tail's demodulated amplitude a(t) (:func:`~tail_analysis.modulated_responses.demodulated_amplitude`, the first
+   order's sqrt(p^2 + q^2)) -- its range and modulation period against the first-order orbit's envelope and period.
 
 Usage: ``source scripts/env.sh && python scripts/modulated_response_study.py [--check-hz 8.80]`` (a few minutes).
 """
@@ -24,11 +25,11 @@ import math
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.signal import hilbert
 
-from tail_analysis.closed_loop import CaseBatch
+from tail_analysis.closed_loop import CaseBatch, state_from_modulation
 from tail_analysis.continuation import trace_diagram
-from tail_analysis.modulated_responses import ModulatedSettings, continue_from_hopf
+from tail_analysis.modulated_responses import (ModulatedSettings, continue_from_hopf, demodulated_amplitude,
+                                               modulation_period_s)
 from tail_analysis.modulation import CaseConfig, ModulationSystem
 from tail_analysis.ode_continuation import trace_ode_diagram
 from tail_common.parameters import load_plant_parameters
@@ -93,47 +94,38 @@ def main() -> None:
           f"{'stable' if fam.stable[k] else 'unstable'}")
     print(f"  DOP853 of the modulation equations over 20 periods: closes to {closure:.2e} ue; last period's envelope right "
           f"{lo[0]:.3f}-{hi[0]:.3f}, left {lo[1]:.3f}-{hi[1]:.3f} ue")
-    # Full ODE: its Neimark-Sacker point on the saturated branch, and a direct simulation at the check frequency.
+    # Full ODE: its Neimark-Sacker points on the saturated branch, and a direct simulation at the orbit's frequency.
     ode = trace_ode_diagram(plant, CASE, "frequency_hz", WINDOW, theory=theory)
-    ns = [sp for sp in ode.bifurcations("hopf")
-          if abs(sp.amplitudes_ue[0] - sp.amplitudes_ue[1]) < 0.5 and sp.amplitudes_ue[2:].min() > 1.0]
+    ns = sorted((sp for sp in ode.bifurcations("hopf")
+                 if abs(sp.amplitudes_ue[0] - sp.amplitudes_ue[1]) < 0.5 and sp.amplitudes_ue[2:].min() > 1.0),
+                key=lambda sp: sp.parameter)
     print("full ODE: Neimark-Sacker points of the saturated branch at "
-          + ", ".join(f"{sp.parameter:.4f} Hz (tails {sp.amplitudes_ue[0]:.2f} ue)" for sp in sorted(
-              ns, key=lambda s: s.parameter)))
-    branch = [b for b in ode.branches if any(sp in b.special for sp in ns)][0]
-    check = lam  # the full ODE at the first-order orbit's own frequency
-    states = [x for x in ode.stable_states_at(check)]  # stable periodic responses there (if any)
-    from tail_analysis.continuation import _crossings
-
-    xs = [x for x in _crossings(branch, check)]
-    hb = ode.system.at("frequency_hz", check)
-    from tail_analysis.equilibria import newton
-
-    x = newton(hb.rhs, hb.jacobian, xs[0], tol=1e-11, scale=10.0)
-    exps = hb.stability_eigenvalues(x)
-    print(f"  periodic response at {check:.4f} Hz: tails {hb.amplitudes(x)[0]:.3f} / {hb.amplitudes(x)[1]:.3f} ue, "
-          f"largest Floquet exponent {exps.real.max():+.4f} 1/s (imaginary part {abs(exps[np.argmax(exps.real)].imag):.3f}"
-          f" rad/s), {len(states)} stable periodic response(s) there")
-    case = CASE.with_parameter("frequency_hz", check)
+          + (", ".join(f"{sp.parameter:.4f} Hz (tails {sp.amplitudes_ue[0]:.2f} ue)" for sp in ns) or "none found"))
+    # The plant ODE from the first-order orbit's point (its state on the rotating frames at t = 0), integrated
+    # long enough for the transient to die; the second half's demodulated tail amplitude a(t) -- the first
+    # order's sqrt(p^2 + q^2) -- against the orbit's envelope and period.
+    case = CASE.with_parameter("frequency_hz", lam)
     batch = CaseBatch(plant, [case])
-    state = hb.ode_state(x)
-    state[0] *= 1.01
+    state = state_from_modulation(system, fam.x0[k])
     step = 0.0005
     tr = integrate(ModelCoefficients.from_parameters(plant), tuple(np.array([v]) for v in state), 0.0, args.simulate_s,
                    step, batch.forcing, record_every=2, feedback=batch.feedback,
                    escape_limits_ue=escape_limits_ue(plant, 1.25))
-    t = tr.t_s
-    late = t > 0.5 * args.simulate_s
-    env = [np.abs(hilbert(tr.state[:, row, 0] - tr.state[late, row, 0].mean()))[late] for row in (0, 2)]
-    trim = slice(200, -200)  # the Hilbert envelope's end effects
-    e = env[0][trim] - env[0][trim].mean()
-    dt = float(t[1] - t[0])
-    spec = np.abs(np.fft.rfft(e * np.hanning(len(e))))
-    freq = np.fft.rfftfreq(len(e), dt)
-    f_mod = float(freq[1 + np.argmax(spec[1:])])
-    print(f"  full ODE integrated {args.simulate_s:g} s from it (RK4, {1e3 * step:g} ms): envelope over the second half "
-          f"right {env[0][trim].min():.3f}-{env[0][trim].max():.3f} ue, left {env[1][trim].min():.3f}-"
-          f"{env[1][trim].max():.3f} ue, modulation period {1.0 / f_mod:.4f} s")
+    if tr.escaped[0]:
+        print(f"  full ODE from the orbit's point: escaped at {tr.escaped_at_s[0]:.2f} s")
+        return
+    omega = system.response_frequency_rad_s()[0]
+    print(f"  full ODE integrated {args.simulate_s:g} s from the orbit's point (RK4, {1e3 * step:g} ms), demodulated "
+          "tail amplitude over the second half against the first-order orbit:")
+    print("| tail | envelope, full ODE (ue) | envelope, first order (ue) | modulation period, full ODE (s) | "
+          "first order (s) |")
+    print("|---|---|---|---|---|")
+    for o, (name, row) in enumerate((("right", 0), ("left", 2))):
+        t, amp = demodulated_amplitude(tr.t_s, tr.state[:, row, 0], omega)
+        late = t > 0.5 * args.simulate_s
+        period = modulation_period_s(t[late], amp[late])
+        print(f"| {name} | {amp[late].min():.3f}-{amp[late].max():.3f} | {fam.envelope_min_ue[k, o]:.3f}-"
+              f"{fam.envelope_max_ue[k, o]:.3f} | {period:.4f} | {fam.period_s[k]:.4f} |")
 
 
 if __name__ == "__main__":

@@ -42,7 +42,8 @@ from .continuation import Diagram, SpecialPoint
 from .modulation import ModulationSystem
 
 
-__all__ = ["ModulatedSettings", "ModulatedBranch", "flow", "continue_from_hopf"]
+__all__ = ["ModulatedSettings", "ModulatedBranch", "flow", "continue_from_hopf", "demodulated_amplitude",
+           "modulation_period_s"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -259,3 +260,49 @@ def continue_from_hopf(diagram: Diagram, hopf: SpecialPoint, settings: Modulated
     lam, T, x0, amin, amax, mu = (np.array(v) for v in zip(*rows))
     return ModulatedBranch(hopf=hopf, parameter_name=name, parameter=lam, period_s=T, x0=x0, envelope_min_ue=amin,
                            envelope_max_ue=amax, multipliers=mu, stable=(np.abs(mu) < 1.0).all(axis=1), end=end)
+
+
+def demodulated_amplitude(t_s: np.ndarray, u: np.ndarray, omega_rad_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Amplitude envelope of a simulated response at frequency ``omega_rad_s``: the first order's a(t).
+
+    a(t) = 2 |<u e^{-i omega t}>| with <.> the moving mean over exactly one period 2 pi / omega (the trapezoidal
+    rule on the uniform grid ``t_s``, its last segment cut at the period's fraction of a step, so that the static
+    part and the harmonics average out whatever the step): the component of ``u`` at omega, as the modulation
+    equations' sqrt(p^2 + q^2). A modulation at frequency nu and depth B is averaged down by sinc(nu pi / omega)
+    and leaks about B nu / (2 omega) through the carrier's image at -2 omega; the mean's own error is
+    O((omega dt)^2) of the non-resonant terms. Returns (window centres in s, amplitude in the units of ``u``).
+    """
+    t = np.asarray(t_s, dtype=float)
+    dt = float(t[1] - t[0])
+    n_f = 2.0 * math.pi / omega_rad_s / dt
+    m = int(math.floor(n_f))
+    r = n_f - m
+    if m < 2 or len(t) < 2 * (m + 2):
+        raise ValueError(f"demodulated_amplitude needs at least two periods of at least 2 samples, got {len(t)} "
+                         f"samples at {m} per period")
+    weights = np.ones(m + 2)
+    weights[0] = 0.5
+    weights[m] = 0.5 + r - 0.5 * r * r
+    weights[m + 1] = 0.5 * r * r
+    if m == n_f:
+        weights[m], weights[m + 1] = 0.5, 0.0
+    weights /= n_f
+    z = np.asarray(u, dtype=float) * np.exp(-1j * omega_rad_s * t)
+    # np.convolve flips the kernel: reverse it so that weights[j] multiplies the sample j steps into the window.
+    mean = np.convolve(z, weights[::-1], mode="valid")
+    centres = t[: len(mean)] + 0.5 * n_f * dt
+    return centres, 2.0 * np.abs(mean)
+
+
+def modulation_period_s(t_s: np.ndarray, a: np.ndarray) -> float:
+    """Mean period of a modulated amplitude ``a(t)``: spacing of its upward crossings of its mean (interpolated).
+
+    NaN with fewer than three crossings (not modulated, or too short a record).
+    """
+    t = np.asarray(t_s, dtype=float)
+    d = np.asarray(a, dtype=float) - float(np.mean(a))
+    k = np.flatnonzero((d[:-1] < 0.0) & (d[1:] >= 0.0))
+    if k.size < 3:
+        return math.nan
+    crossings = t[k] - d[k] * (t[k + 1] - t[k]) / (d[k + 1] - d[k])
+    return float((crossings[-1] - crossings[0]) / (crossings.size - 1))

@@ -10,7 +10,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from tail_analysis.continuation import ContinuationSettings, trace_diagram
-from tail_analysis.modulated_responses import ModulatedSettings, continue_from_hopf
+from tail_analysis.modulated_responses import (ModulatedSettings, continue_from_hopf, demodulated_amplitude,
+                                               modulation_period_s)
 from tail_analysis.modulation import CaseConfig, ModulationSystem
 from tail_common.parameters import load_plant_parameters
 
@@ -59,3 +60,23 @@ def test_every_orbit_closes_under_direct_integration_of_the_modulation_equations
         amps = system.amplitudes(sol.sol(np.linspace(4 * T, 5 * T, 600)))
         np.testing.assert_allclose(amps.max(axis=1), fam.envelope_max_ue[k], rtol=2e-3, atol=1e-3)
         np.testing.assert_allclose(amps.min(axis=1), fam.envelope_min_ue[k], rtol=2e-3, atol=1e-3)
+
+
+def test_demodulated_amplitude_recovers_a_known_envelope_and_its_period():
+    # u = (A + B cos(nu t)) cos(omega t + phi) + a static part + a second harmonic: the demodulated amplitude is
+    # A + B cos(nu t) times the one-period moving mean's attenuation sinc(nu T / 2) of the modulation, and the
+    # modulation period 2 pi / nu.
+    omega, nu, A, B = 2 * math.pi * 9.1, 2 * math.pi / 3.7, 5.0, 1.5
+    t = np.arange(0.0, 40.0, 0.001)
+    u = (A + B * np.cos(nu * t)) * np.cos(omega * t + 0.4) + 2.0 + 0.8 * np.cos(2 * omega * t)
+    centres, a = demodulated_amplitude(t, u, omega)
+    window = 2 * math.pi / omega
+    attenuation = math.sin(nu * window / 2) / (nu * window / 2)
+    # What the one-period mean leaves: the modulation's sidebands of the carrier's image at -2 omega +/- nu leak
+    # by about B nu / (2 omega) (measured 0.022 here, independent of the step), and the trapezoidal mean of the
+    # non-resonant terms over a period that is no whole number of samples O((omega dt)^2 / 12), under 3.3e-3.
+    np.testing.assert_allclose(a, A + B * attenuation * np.cos(nu * centres), atol=B * nu / omega + 3.3e-3)
+    _, steady = demodulated_amplitude(t, A * np.cos(omega * t + 0.4) + 2.0 + 0.8 * np.cos(2 * omega * t), omega)
+    np.testing.assert_allclose(steady, A, atol=3.3e-3)
+    assert modulation_period_s(centres, a) == pytest.approx(3.7, rel=1e-3)
+    assert math.isnan(modulation_period_s(centres, np.full_like(a, A)))
