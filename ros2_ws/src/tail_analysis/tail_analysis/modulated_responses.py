@@ -294,15 +294,31 @@ def demodulated_amplitude(t_s: np.ndarray, u: np.ndarray, omega_rad_s: float) ->
     return centres, 2.0 * np.abs(mean)
 
 
-def modulation_period_s(t_s: np.ndarray, a: np.ndarray) -> float:
-    """Mean period of a modulated amplitude ``a(t)``: spacing of its upward crossings of its mean (interpolated).
+def modulation_period_s(t_s: np.ndarray, a: np.ndarray, min_depth: float = 1e-3) -> float:
+    """Period of a modulated amplitude ``a(t)`` on a uniform grid: the first autocorrelation peak.
 
-    NaN with fewer than three crossings (not modulated, or too short a record).
+    The lag of the first local maximum of the (unbiased) autocorrelation of a - mean(a) that reaches 0.8 x the
+    largest one after its first zero (parabolic interpolation between samples) -- robust to an envelope with two
+    dips per period, where crossings of the mean would halve it. NaN when the modulation's depth (max - min) is below
+    ``min_depth`` x the mean amplitude (not modulated), or no period fits in half the record.
     """
     t = np.asarray(t_s, dtype=float)
-    d = np.asarray(a, dtype=float) - float(np.mean(a))
-    k = np.flatnonzero((d[:-1] < 0.0) & (d[1:] >= 0.0))
-    if k.size < 3:
+    a = np.asarray(a, dtype=float)
+    d = a - float(np.mean(a))
+    if np.ptp(a) <= min_depth * max(abs(float(np.mean(a))), 1e-12):
         return math.nan
-    crossings = t[k] - d[k] * (t[k + 1] - t[k]) / (d[k + 1] - d[k])
-    return float((crossings[-1] - crossings[0]) / (crossings.size - 1))
+    n = len(d)
+    spectrum = np.fft.rfft(d, 2 * n)
+    # Unbiased: each lag's sum divided by its number of products.
+    r = np.fft.irfft(spectrum * np.conj(spectrum))[: n // 2] / (n - np.arange(n // 2))
+    negative = np.flatnonzero(r < 0.0)
+    if negative.size == 0:
+        return math.nan
+    lags = np.arange(negative[0], len(r) - 1)
+    peaks = lags[(r[lags] >= r[lags - 1]) & (r[lags] > r[lags + 1])]
+    if peaks.size == 0:
+        return math.nan
+    k = int(peaks[np.argmax(r[peaks] >= 0.8 * r[peaks].max())])
+    y0, y1, y2 = r[k - 1], r[k], r[k + 1]
+    shift = 0.5 * (y0 - y2) / (y0 - 2.0 * y1 + y2) if (y0 - 2.0 * y1 + y2) != 0.0 else 0.0
+    return float((k + shift) * (t[1] - t[0]))

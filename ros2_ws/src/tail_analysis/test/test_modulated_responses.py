@@ -1,6 +1,6 @@
 """Modulated responses: periodic orbits of the modulation equations born at a Hopf point.
 
-Checked by direct integration.
+Checked by direct integration (of the modulation equations and of the plant ODE).
 """
 
 import math
@@ -9,11 +9,16 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from tail_analysis.continuation import ContinuationSettings, trace_diagram
+from tail_analysis.closed_loop import CaseBatch, state_from_modulation
+from tail_analysis.continuation import ContinuationSettings, _crossings, trace_diagram
+from tail_analysis.equilibria import newton
+from tail_analysis.harmonic_balance import HarmonicBalanceSystem
 from tail_analysis.modulated_responses import (ModulatedSettings, continue_from_hopf, demodulated_amplitude,
                                                modulation_period_s)
 from tail_analysis.modulation import CaseConfig, ModulationSystem
 from tail_common.parameters import load_plant_parameters
+from tail_model.integrator import integrate
+from tail_model.model import ModelCoefficients, escape_limits_ue
 
 
 PLANT = load_plant_parameters()
@@ -78,5 +83,47 @@ def test_demodulated_amplitude_recovers_a_known_envelope_and_its_period():
     np.testing.assert_allclose(a, A + B * attenuation * np.cos(nu * centres), atol=B * nu / omega + 3.3e-3)
     _, steady = demodulated_amplitude(t, A * np.cos(omega * t + 0.4) + 2.0 + 0.8 * np.cos(2 * omega * t), omega)
     np.testing.assert_allclose(steady, A, atol=3.3e-3)
-    assert modulation_period_s(centres, a) == pytest.approx(3.7, rel=1e-3)
+    # The period from the autocorrelation of 10.8 modulation periods: to 0.5 % (the study compares periods
+    # differing by several per cent); an envelope with two dips per period keeps its period.
+    assert modulation_period_s(centres, a) == pytest.approx(3.7, rel=5e-3)
+    two_dips = A + B * np.cos(nu * centres) + 1.2 * B * np.cos(2 * nu * centres)
+    assert modulation_period_s(centres, two_dips) == pytest.approx(3.7, rel=5e-3)
     assert math.isnan(modulation_period_s(centres, np.full_like(a, A)))
+
+
+def test_a_quasi_periodic_response_of_the_plant_ode_where_both_models_have_lost_the_saturated_state():
+    # 8.76 Hz, beyond the first order's Hopf point (8.734 Hz) and between the ODE's Neimark-Sacker points (8.739,
+    # 8.847 Hz): the saturated periodic response of the full ODE is unstable through a complex pair of Floquet
+    # exponents, and the plant ODE started on the first-order modulated attractor stays bounded and modulated,
+    # with the first order's largest amplitude and a modulation period within 5 % of the first order's.
+    f = 8.76
+    system = ModulationSystem(PLANT, CASE.with_parameter("frequency_hz", f))
+    theory = trace_diagram(ModulationSystem(PLANT, CASE), "frequency_hz", (8.7, 8.8),
+                           ContinuationSettings(newton_seed_values=3))
+    saturated = [x for b in theory.branches for x in _crossings(b, f)
+                 if abs(system.amplitudes(x)[0] - system.amplitudes(x)[1]) < 0.5 and system.amplitudes(x)[2:].min() > 1]
+    x = saturated[0]
+    x = newton(system.rhs, system.jacobian, x, tol=1e-11, scale=10.0)
+    hb = HarmonicBalanceSystem(PLANT, CASE.with_parameter("frequency_hz", f))
+    xh = newton(hb.rhs, hb.jacobian, hb.from_modulation(x), tol=1e-10, scale=10.0)
+    exps = hb.stability_eigenvalues(xh)
+    lead = exps[np.argmax(exps.real)]
+    assert lead.real > 0.0 and abs(lead.imag) > 1.0
+    # The first-order attractor from the perturbed saturated state (DOP853), and a point on it.
+    sol = solve_ivp(lambda t, y: system.rhs(y), (0.0, 120.0), x * 1.01, method="DOP853", rtol=1e-9, atol=1e-9,
+                    dense_output=True)
+    t_first = np.linspace(80.0, 120.0, 8000)
+    a_first = system.amplitudes(sol.sol(t_first))[0]
+    batch = CaseBatch(PLANT, [system.case])
+    state = state_from_modulation(system, sol.sol(120.0))
+    duration = 24.0
+    tr = integrate(ModelCoefficients.from_parameters(PLANT), tuple(np.array([v]) for v in state), 0.0, duration,
+                   0.0005, batch.forcing, record_every=2, feedback=batch.feedback,
+                   escape_limits_ue=escape_limits_ue(PLANT, 1.25))
+    assert not tr.escaped[0]
+    t, a = demodulated_amplitude(tr.t_s, tr.state[:, 0, 0], 2 * math.pi * f)
+    late = t > 8.0
+    assert a[late].max() == pytest.approx(a_first.max(), rel=0.05)
+    assert np.ptp(a[late]) > 0.5 * a[late].max()  # modulated, not a periodic response
+    period = modulation_period_s(t[late], a[late])
+    assert period == pytest.approx(modulation_period_s(t_first, a_first), rel=0.05), (a[late].max(), period)
