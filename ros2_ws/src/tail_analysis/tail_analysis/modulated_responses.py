@@ -42,7 +42,8 @@ from .continuation import Diagram, SpecialPoint
 from .modulation import ModulationSystem
 
 
-__all__ = ["ModulatedSettings", "ModulatedBranch", "flow", "continue_from_hopf"]
+__all__ = ["ModulatedSettings", "ModulatedBranch", "flow", "continue_from_hopf", "demodulated_amplitude",
+           "modulation_period_s"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -259,3 +260,65 @@ def continue_from_hopf(diagram: Diagram, hopf: SpecialPoint, settings: Modulated
     lam, T, x0, amin, amax, mu = (np.array(v) for v in zip(*rows))
     return ModulatedBranch(hopf=hopf, parameter_name=name, parameter=lam, period_s=T, x0=x0, envelope_min_ue=amin,
                            envelope_max_ue=amax, multipliers=mu, stable=(np.abs(mu) < 1.0).all(axis=1), end=end)
+
+
+def demodulated_amplitude(t_s: np.ndarray, u: np.ndarray, omega_rad_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Amplitude envelope of a simulated response at frequency ``omega_rad_s``: the first order's a(t).
+
+    a(t) = 2 |<u e^{-i omega t}>| with <.> the moving mean over exactly one period 2 pi / omega (the trapezoidal
+    rule on the uniform grid ``t_s``, its last segment cut at the period's fraction of a step, so that the static
+    part and the harmonics average out whatever the step): the component of ``u`` at omega, as the modulation
+    equations' sqrt(p^2 + q^2). A modulation at frequency nu and depth B is averaged down by sinc(nu pi / omega)
+    and leaks about B nu / (2 omega) through the carrier's image at -2 omega; the mean's own error is
+    O((omega dt)^2) of the non-resonant terms. Returns (window centres in s, amplitude in the units of ``u``).
+    """
+    t = np.asarray(t_s, dtype=float)
+    dt = float(t[1] - t[0])
+    n_f = 2.0 * math.pi / omega_rad_s / dt
+    m = int(math.floor(n_f))
+    r = n_f - m
+    if m < 2 or len(t) < 2 * (m + 2):
+        raise ValueError(f"demodulated_amplitude needs at least two periods of at least 2 samples, got {len(t)} "
+                         f"samples at {m} per period")
+    weights = np.ones(m + 2)
+    weights[0] = 0.5
+    weights[m] = 0.5 + r - 0.5 * r * r
+    weights[m + 1] = 0.5 * r * r
+    if m == n_f:
+        weights[m], weights[m + 1] = 0.5, 0.0
+    weights /= n_f
+    z = np.asarray(u, dtype=float) * np.exp(-1j * omega_rad_s * t)
+    # np.convolve flips the kernel: reverse it so that weights[j] multiplies the sample j steps into the window.
+    mean = np.convolve(z, weights[::-1], mode="valid")
+    centres = t[: len(mean)] + 0.5 * n_f * dt
+    return centres, 2.0 * np.abs(mean)
+
+
+def modulation_period_s(t_s: np.ndarray, a: np.ndarray, min_depth: float = 1e-3) -> float:
+    """Period of a modulated amplitude ``a(t)`` on a uniform grid: the first autocorrelation peak.
+
+    The lag of the first local maximum of the (unbiased) autocorrelation of a - mean(a) that reaches 0.8 x the
+    largest one after its first zero (parabolic interpolation between samples) -- robust to an envelope with two
+    dips per period, where crossings of the mean would halve it. NaN when the modulation's depth (max - min) is below
+    ``min_depth`` x the mean amplitude (not modulated), or no period fits in half the record.
+    """
+    t = np.asarray(t_s, dtype=float)
+    a = np.asarray(a, dtype=float)
+    d = a - float(np.mean(a))
+    if np.ptp(a) <= min_depth * max(abs(float(np.mean(a))), 1e-12):
+        return math.nan
+    n = len(d)
+    spectrum = np.fft.rfft(d, 2 * n)
+    # Unbiased: each lag's sum divided by its number of products.
+    r = np.fft.irfft(spectrum * np.conj(spectrum))[: n // 2] / (n - np.arange(n // 2))
+    negative = np.flatnonzero(r < 0.0)
+    if negative.size == 0:
+        return math.nan
+    lags = np.arange(negative[0], len(r) - 1)
+    peaks = lags[(r[lags] >= r[lags - 1]) & (r[lags] > r[lags + 1])]
+    if peaks.size == 0:
+        return math.nan
+    k = int(peaks[np.argmax(r[peaks] >= 0.8 * r[peaks].max())])
+    y0, y1, y2 = r[k - 1], r[k], r[k + 1]
+    shift = 0.5 * (y0 - y2) / (y0 - 2.0 * y1 + y2) if (y0 - 2.0 * y1 + y2) != 0.0 else 0.0
+    return float((k + shift) * (t[1] - t[0]))
