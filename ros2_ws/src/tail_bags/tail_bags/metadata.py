@@ -39,6 +39,7 @@ import subprocess
 from typing import Any, Mapping
 
 __all__ = [
+    "iso_utc",
     "EXPERIMENT_KEY",
     "EXPERIMENT_SCHEMA",
     "package_versions",
@@ -93,6 +94,12 @@ def _plain(value: Any) -> Any:
     return value
 
 
+def iso_utc(t_ns: int) -> str:
+    """ISO 8601 UTC text of a wall-clock time in ns since the epoch (microseconds, ``Z``)."""
+    start = datetime.datetime.fromtimestamp(t_ns // 1000 / 1e6, tz=datetime.timezone.utc)
+    return start.isoformat(timespec="microseconds").replace("+00:00", "Z")
+
+
 def experiment_metadata(*, wall_clock_start_ns: int, nodes: Mapping[str, Mapping[str, Any]],
                         excitation_program: Mapping[str, Any] | None = None,
                         rig_description: Mapping[str, Any] | None = None,
@@ -110,7 +117,6 @@ def experiment_metadata(*, wall_clock_start_ns: int, nodes: Mapping[str, Mapping
     experiment : the experiment file's document, if the run came from one
     packages, revision : defaults to :func:`package_versions` and :func:`source_revision`
     """
-    start = datetime.datetime.fromtimestamp(wall_clock_start_ns / 1e9, tz=datetime.timezone.utc)
     seed: dict[str, int] = {}
     for entry in nodes.values():
         params = entry.get("parameters", {})
@@ -120,7 +126,7 @@ def experiment_metadata(*, wall_clock_start_ns: int, nodes: Mapping[str, Mapping
         seed["excitation_program.seed"] = excitation_program["seed"]
     return {
         "schema": EXPERIMENT_SCHEMA,
-        "wall_clock_start": start.isoformat().replace("+00:00", "Z"),
+        "wall_clock_start": iso_utc(wall_clock_start_ns),
         "wall_clock_start_ns": int(wall_clock_start_ns),
         "seed": seed,
         "packages": dict(package_versions() if packages is None else packages),

@@ -84,7 +84,6 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import datetime
 import json
 import math
 import os
@@ -104,6 +103,7 @@ from rosbags.typesys import Stores, get_typestore
 from tail_common.errors import BagError
 
 from .mcap_file import COMPRESSIONS, McapFileWriter
+from .metadata import iso_utc
 
 __all__ = [
     "BagWriter",
@@ -117,7 +117,6 @@ __all__ = [
     "BAG_METADATA_TOPIC",
     "BAG_METADATA_SCHEMA",
     "WALL_CLOCK_START_KEY",
-    "iso_utc",
     "typestore",
     "is_stamped_type",
     "header_stamp_ns",
@@ -181,12 +180,6 @@ def header_stamp_ns(data: bytes | memoryview) -> int | None:
     if sec < 0 or nanosec >= 1_000_000_000:
         return None
     return sec * 1_000_000_000 + nanosec
-
-
-def iso_utc(t_ns: int) -> str:
-    """ISO 8601 UTC text of a wall-clock time in ns since the epoch (microseconds, ``Z``)."""
-    start = datetime.datetime.fromtimestamp(t_ns // 1000 / 1e6, tz=datetime.timezone.utc)
-    return start.isoformat(timespec="microseconds").replace("+00:00", "Z")
 
 
 def segment_file_name(bag_name: str, index: int) -> str:
