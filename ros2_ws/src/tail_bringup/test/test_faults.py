@@ -221,7 +221,8 @@ def test_a_second_rig_on_the_domain_refuses_to_start_or_is_ignored_and_the_first
                 first.spin_once()
             assert first.plant.done and plant_b.poll() is not None
             log = (tmp_path / "plant_simulator.log").read_text()
-            if plant_b.returncode == 2:  # refused to start: it saw the first rig, which started before it
+            refused = plant_b.returncode == 2
+            if refused:  # refused to start: it saw the first rig, which started before it
                 assert f"another rig is on this ROS domain (plant_simulator, session {session})" in log
                 assert "another ROS_DOMAIN_ID" in log and "run complete" not in log
             else:
@@ -234,8 +235,12 @@ def test_a_second_rig_on_the_domain_refuses_to_start_or_is_ignored_and_the_first
                          stop_when_done=False)
         record = collector.record()
         plant = first.plant
-        assert plant.counters["foreign_rigs"] >= 1 and plant.invalid_reason is None
-        assert all(n.counters["bad_rig_descriptions"] >= 1 for n in first.controllers.values())
+        assert plant.invalid_reason is None
+        if not refused:
+            # Both ran: each saw the other's description and counts it. (A second plant that refused at once may
+            # be gone before the first graph matched its latched description: nothing to count then.)
+            assert plant.counters["foreign_rigs"] >= 1
+            assert all(n.counters["bad_rig_descriptions"] >= 1 for n in first.controllers.values())
     assert np.array_equal(record.strain_ue, ref.strain_ue) and np.array_equal(record.voltage_v, ref.voltage_v)
 
 
