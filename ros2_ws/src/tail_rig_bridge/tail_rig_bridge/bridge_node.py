@@ -90,6 +90,7 @@ class RigBridgeNode(Node):
         self.sock.settimeout(0.1)
         target = (self.settings.target_host, self.settings.target_port)
         self._lock = threading.Lock()
+        self._log_lock = threading.Lock()
         self.core = BridgeCore(c, self.settings, self.session_id, lambda data: self.sock.sendto(data, target),
                                clock=time.monotonic)
 
@@ -155,16 +156,26 @@ class RigBridgeNode(Node):
         self._log_events()
 
     def _log_events(self) -> None:
-        events = self.core.events
-        if not events:
-            return
-        publish = False
-        while events:
-            level, text = events.popleft()
-            {"info": self.get_logger().info, "warn": self.get_logger().warn,
-             "error": self.get_logger().error}[level](text)
-            publish = publish or level != "info"
-        if publish:
+        """Log the core's queued events and publish /diagnostics after a warning or an error.
+
+        Called from the receiver thread and from the executor's callbacks: the queue is drained under
+        the log lock (one drainer at a time, so the log keeps the core's order). One logging call per severity, each on its own line: rclpy keys a logger's state by
+        its call site and refuses (ValueError, which killed the receiver thread and the executor's
+        service callback) a second severity from the same line.
+        """
+        with self._log_lock:
+            with self._lock:
+                events = list(self.core.events)
+                self.core.events.clear()
+            logger = self.get_logger()
+            for level, text in events:
+                if level == "error":
+                    logger.error(text)
+                elif level == "warn":
+                    logger.warn(text)
+                else:
+                    logger.info(text)
+        if any(level != "info" for level, _ in events):
             self._publish_diagnostics()
 
     # -- the graph ----------------------------------------------------------------------------
