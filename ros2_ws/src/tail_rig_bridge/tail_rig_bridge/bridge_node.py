@@ -159,9 +159,10 @@ class RigBridgeNode(Node):
         """Log the core's queued events and publish /diagnostics after a warning or an error.
 
         Called from the receiver thread and from the executor's callbacks: the queue is drained under
-        the log lock (one drainer at a time, so the log keeps the core's order). One logging call per severity, each on its own line: rclpy keys a logger's state by
-        its call site and refuses (ValueError, which killed the receiver thread and the executor's
-        service callback) a second severity from the same line.
+        the log lock (one drainer at a time, so the log keeps the core's order). One logging call per
+        severity, each on its own line: rclpy keys a logger's state by its call site and refuses
+        (ValueError, which killed the receiver thread and the executor's service callback, so that
+        ``/rig/arm`` never answered) a second severity from the same line.
         """
         with self._log_lock:
             with self._lock:
