@@ -16,6 +16,7 @@
   <exec_depend>tail_identification</exec_depend>
   <exec_depend>tail_analysis</exec_depend>
   <exec_depend>tail_security</exec_depend>
+  <exec_depend>tail_rig_bridge</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>

@@ -25,6 +25,7 @@ setup(
         "console_scripts": [
             "tail_rig_bridge = tail_rig_bridge.bridge_node:main",
             "tail_emulated_target = tail_rig_bridge.emulated_target:main",
+            "tail_arm_rig = tail_rig_bridge.cli.arm_rig:main",
         ],
     },
 )

@@ -34,6 +34,7 @@ import rclpy
 from rclpy.parameter import Parameter
 
 from tail_common.access_policy import enclave_of_node
+from tail_common.errors import ConfigError
 from tail_common.ros.collector import SampleCollector
 from tail_common.ros.node_main import freeze_startup_objects, make_executor
 from tail_common.ros.transport import apply_rig_transport
@@ -45,7 +46,7 @@ from tail_plant_sim.plant_node import PlantSimulatorNode
 from .graph_spec import GraphSpec
 
 __all__ = ["InProcessGraph", "ProcessGraph", "NodeSpec", "node_specs", "ros_args", "executable_path",
-           "local_collector"]
+           "local_collector", "END_OF_RUN"]
 
 
 #: Parameters of the plant and controllers that share a process with other nodes (InProcessGraph).
@@ -92,6 +93,9 @@ class InProcessGraph:
     """
 
     def __init__(self, spec: GraphSpec, extra: tuple = (), domain_id: int | None = None):
+        if spec.rig != "sim":
+            raise ConfigError(f"rig {spec.rig} runs in processes (the bridge is paced by its target's wall clock): "
+                              "use ProcessGraph")
         spec = spec.with_session()
         self.spec = spec
         apply_rig_transport()  # (the middleware settings of every rig process; before the participant exists)
@@ -213,6 +217,10 @@ class NodeSpec:
     namespace: str | None
     parameters: dict
     use_sim_time: bool
+    #: Command-line arguments of a plain (non-ROS) process (``plain``), e.g. the emulated target's options.
+    arguments: tuple = ()
+    #: Not a ROS node: started with ``arguments`` only (no ``--ros-args``, no enclave).
+    plain: bool = False
 
     @property
     def node_name(self) -> str:
@@ -246,9 +254,46 @@ def node_specs(spec: GraphSpec) -> list[NodeSpec]:
         generator = {"min_segment_subscribers": 1 + len(specs), **generator, **session}
         specs.append(NodeSpec("excitation_generator", "tail_excitation", "excitation_generator", None,
                               generator, True))
+    if spec.rig != "sim":
+        return specs + _bridge_specs(spec, session)
     specs.append(NodeSpec("plant_simulator", "tail_plant_sim", "plant_simulator", None, spec.plant.parameters(),
                           False))
     return specs
+
+
+#: The process whose exit ends a run that has an end (``shutdown_when_done``), per rig.
+END_OF_RUN = {"sim": "plant_simulator", "emulator": "rig_bridge", "udp": "rig_bridge"}
+
+
+def _bridge_specs(spec: GraphSpec, session: dict) -> list[NodeSpec]:
+    """The emulated target (``rig = "emulator"``), the arming step and the bridge, in that order.
+
+    The bridge takes the plant's run settings (``duration_s``, ``shutdown_when_done``, ``wait_for_controllers``)
+    and, with a generator, says HELLO -- starts the target's run at sample 0 -- only once it holds the
+    program's first segment, so that a program event at 0.5 s (the pluck) is not lost to start-up time.
+    The arming step (``tail_arm_rig``) arms the bridge as soon as its target is connected and exits: the
+    outputs are 0 V until then.
+    """
+    plant = spec.plant.settings
+    bridge = {**spec.bridge, "duration_s": plant.duration_s, "shutdown_when_done": plant.shutdown_when_done,
+              "wait_for_controllers": plant.wait_for_controllers,
+              "hello_after_segments": 1 if spec.generator is not None else 0, **session}
+    out = []
+    if spec.rig == "emulator":
+        rig = spec.plant.rig
+        options = {"seed": rig.seed if rig is not None else 0, **spec.target}
+        args = ["--port", str(bridge["target_port"])]
+        if spec.plant.model_file:
+            args += ["--model-file", spec.plant.model_file]
+        if "calibration_file" in bridge:
+            args += ["--calibration", bridge["calibration_file"]]
+        for name, value in options.items():
+            args += [f"--{name.replace('_', '-')}", str(value)]
+        out.append(NodeSpec("emulated_target", "tail_rig_bridge", "tail_emulated_target", None, {}, False,
+                            arguments=tuple(args), plain=True))
+    out.append(NodeSpec("rig_arming", "tail_rig_bridge", "tail_arm_rig", None, {}, False))
+    out.append(NodeSpec("rig_bridge", "tail_rig_bridge", "tail_rig_bridge", None, bridge, False))
+    return out
 
 
 class ProcessGraph:
@@ -269,16 +314,27 @@ class ProcessGraph:
         self._logs: list = []
         nodes = node_specs(spec)
         if security is not None:
+            if spec.rig != "sim":
+                raise ConfigError(f"rig {spec.rig} with DDS-Security is not supported yet (the arming step and the "
+                                  "emulated target have no enclave); run it without a keystore")
             security.check([node.enclave for node in nodes])
             self.env = security.environment(self.env)
         try:
             for node in nodes:
+                if node.plain:
+                    self._start(node.name, node.package, node.executable, list(node.arguments))
+                    continue
                 self._start(node.name, node.package, node.executable,
                             ros_args(node.parameters, node.namespace, node.use_sim_time,
                                      node.enclave if security is not None else None))
         except BaseException:
             self.close()
             raise
+
+    @property
+    def end_of_run(self) -> str:
+        """The process whose exit ends the run: the plant simulator, or the rig bridge (:data:`END_OF_RUN`)."""
+        return END_OF_RUN[self.spec.rig]
 
     def _start(self, name: str, package: str, executable: str, args: list[str]) -> None:
         out = subprocess.DEVNULL
@@ -295,7 +351,7 @@ class ProcessGraph:
         Then keeps spinning ``linger_s`` so that the last messages arrive. Returns the plant's exit
         code, None if it is still running after ``timeout_s``.
         """
-        plant = self.processes["plant_simulator"]
+        plant = self.processes[self.end_of_run]
         deadline = time.monotonic() + timeout_s
         while plant.poll() is None and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
@@ -307,7 +363,7 @@ class ProcessGraph:
     def wait_plant(self, timeout_s: float) -> int | None:
         """Wait for the plant process to exit (it does with ``shutdown_when_done``); its exit code."""
         try:
-            return self.processes["plant_simulator"].wait(timeout=timeout_s)
+            return self.processes[self.end_of_run].wait(timeout=timeout_s)
         except subprocess.TimeoutExpired:
             return None
 

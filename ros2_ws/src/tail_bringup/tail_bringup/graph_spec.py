@@ -31,7 +31,14 @@ from tail_excitation.generator_settings import GeneratorSettings, program_from_s
 from tail_model.rig import RigConfig, load_rig_config
 from tail_plant_sim.settings import PlantNodeSettings
 
-__all__ = ["PlantSpec", "ControllerSpec", "GraphSpec", "closest_name_hint"]
+__all__ = ["PlantSpec", "ControllerSpec", "GraphSpec", "closest_name_hint", "RIGS", "BRIDGE_FILE_KEYS"]
+
+#: What drives the graph: the plant simulator (``sim``), the rig bridge with the emulated target as a
+#: process beside it (``emulator``), or the bridge alone, to a target at its ``target_host:target_port``
+#: (``udp``: a lab's hardware).
+RIGS = ("sim", "emulator", "udp")
+#: Bridge-node parameters that are not :class:`~tail_rig_bridge.bridge_core.BridgeSettings` fields.
+BRIDGE_FILE_KEYS = ("calibration_file", "clock_period_samples")
 
 #: Plant parameters that are not settings, model or rig fields.
 PLANT_FILE_KEYS = ("model_file", "rig_file", "session_id")
@@ -163,13 +170,49 @@ class GraphSpec:
         default_factory=lambda: {t: ControllerSpec() for t in TAILS})
     #: The generator's program when its file is not written yet (checked instead of reading the file).
     program: Any = dataclasses.field(default=None, compare=False, repr=False)
+    #: What drives the graph (:data:`RIGS`); with ``emulator`` or ``udp`` the plant's ``duration_s``,
+    #: ``shutdown_when_done`` and ``wait_for_controllers`` go to the bridge, its model and rig are the
+    #: emulated target's (model file, ``rig.seed``), and the rest of the plant's settings are unused.
+    rig: str = "sim"
+    #: Parameters of the bridge node (``target_host``, ``target_port``, ``calibration_file``, ... :
+    #: :class:`~tail_rig_bridge.bridge_core.BridgeSettings` and :data:`BRIDGE_FILE_KEYS`), checked.
+    bridge: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    #: Command-line options of the emulated target (``rig="emulator"``), e.g. ``{"net_loss": 0.01}``:
+    #: :class:`~tail_rig_bridge.emulated_target.TargetConfig` fields and ``net_`` + network fields.
+    target: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if self.rig not in RIGS:
+            raise ConfigError(f"rig = {self.rig!r} is not one of {', '.join(RIGS)}")
+        self._check_bridge()
         unknown = sorted(set(self.controllers) - set(TAILS))
         if unknown:
             raise ConfigError(f"controllers: unknown tail {unknown[0]!r}; accepted: {', '.join(TAILS)}")
         object.__setattr__(self, "controllers", {t: self.controllers.get(t) for t in TAILS})
         self._check_against_the_rig()
+
+    def _check_bridge(self) -> None:
+        """The bridge's parameters and the emulated target's options, checked as the processes will."""
+        from tail_rig_bridge.bridge_core import BridgeSettings
+        from tail_rig_bridge.emulated_target import NetworkConfig, TargetConfig
+
+        object.__setattr__(self, "bridge", dict(self.bridge))
+        object.__setattr__(self, "target", dict(self.target))
+        known = {f.name for f in dataclasses.fields(BridgeSettings)} | set(BRIDGE_FILE_KEYS)
+        for name in sorted(self.bridge):
+            if name not in known:
+                raise ConfigError(f"unknown bridge parameter {name}{closest_name_hint(name, known)}")
+        from_mapping(BridgeSettings, {k: v for k, v in self.bridge.items() if k not in BRIDGE_FILE_KEYS},
+                     where="bridge", require_all=False)
+        network = {f"net_{f.name}" for f in dataclasses.fields(NetworkConfig)}
+        known = {f.name for f in dataclasses.fields(TargetConfig) if f.name != "network"} | network
+        for name in sorted(self.target):
+            if name not in known:
+                raise ConfigError(f"unknown emulated target option {name}{closest_name_hint(name, known)}")
+        if self.target and self.rig != "emulator":
+            raise ConfigError(f"emulated target options are given but rig = {self.rig!r}; use rig = emulator")
+        TargetConfig(network=NetworkConfig(**{k[4:]: v for k, v in self.target.items() if k in network}),
+                     **{k: v for k, v in self.target.items() if k not in network})
 
     def _check_against_the_rig(self) -> None:
         """What the nodes would refuse once running, refused now: limits beyond the rig's hardware, another rate.
@@ -214,12 +257,18 @@ class GraphSpec:
         return tuple(t for t in TAILS if self.controllers[t] is not None)
 
     def with_session(self) -> "GraphSpec":
-        """A copy whose plant names its session (a new random id if it names none), for every node to take."""
-        if self.plant.session_id:
-            return self
-        from tail_model.rig import new_session_id
+        """A copy whose plant names its session (a new random id if it names none), for every node to take.
 
-        return dataclasses.replace(self, plant=dataclasses.replace(self.plant, session_id=new_session_id()))
+        With ``rig = "emulator"`` and no ``target_port`` for the bridge, also a free UDP port for the target.
+        """
+        spec = self
+        if not spec.plant.session_id:
+            from tail_model.rig import new_session_id
+
+            spec = dataclasses.replace(spec, plant=dataclasses.replace(spec.plant, session_id=new_session_id()))
+        if spec.rig == "emulator" and "target_port" not in spec.bridge:
+            spec = dataclasses.replace(spec, bridge={**spec.bridge, "target_port": _free_udp_port()})
+        return spec
 
     def with_plant(self, **settings: Any) -> "GraphSpec":
         """A copy with plant-node settings changed (``duration_s=...``)."""
@@ -231,3 +280,12 @@ class GraphSpec:
             return None
         defaults = to_mapping(GeneratorSettings())
         return {k: v for k, v in to_mapping(self.generator).items() if v != defaults[k]}
+
+
+def _free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 free now (the emulated target of one run listens on it)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]

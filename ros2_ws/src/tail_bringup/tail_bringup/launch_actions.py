@@ -15,8 +15,9 @@ __all__ = ["launch_description"]
 def launch_description(kind: type, nodes: Callable, defaults: dict[str, str] | None = None):
     """A ``LaunchDescription`` declaring ``kind``'s fields as arguments and starting ``nodes(arguments)``.
 
-    ``defaults`` overrides declared defaults (``record.launch.py``: ``record:=true``). The plant's exit
-    (:data:`~tail_bringup.launch_arguments.END_OF_RUN_PROCESS`) emits ``Shutdown``: the launch ends with
+    ``defaults`` overrides declared defaults (``record.launch.py``: ``record:=true``). The exit of the plant
+    or, with ``rig:=emulator|udp``, of the bridge (:func:`~tail_bringup.launch_arguments.end_of_run_process`)
+    emits ``Shutdown``: the launch ends with
     the run. With a ``keystore`` argument each node runs in its enclave (:func:`launch_security`).
     """
     from launch import LaunchDescription
@@ -26,7 +27,9 @@ def launch_description(kind: type, nodes: Callable, defaults: dict[str, str] | N
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
-    from .launch_arguments import (END_OF_RUN_PROCESS, arguments_from_strings, declared_arguments, launch_node_options,
+    from launch.actions import ExecuteProcess
+
+    from .launch_arguments import (arguments_from_strings, declared_arguments, end_of_run_process, launch_node_options,
                                    launch_security)
 
     declared = declared_arguments(kind)
@@ -37,10 +40,12 @@ def launch_description(kind: type, nodes: Callable, defaults: dict[str, str] | N
         specs = nodes(arguments)
         security = launch_security(arguments, specs)  # (each node in its enclave; None: security off)
         actions = []
+        end_of_run = end_of_run_process(arguments)
         for spec in specs:
-            node = Node(output="screen", **launch_node_options(spec, security))
+            node = (ExecuteProcess(output="screen", **launch_node_options(spec)) if spec.plain
+                    else Node(output="screen", **launch_node_options(spec, security)))
             actions.append(node)
-            if spec.name == END_OF_RUN_PROCESS:
+            if spec.name == end_of_run:
                 actions.append(RegisterEventHandler(OnProcessExit(
                     target_action=node, on_exit=[EmitEvent(event=Shutdown(reason="the run ended"))])))
         return actions

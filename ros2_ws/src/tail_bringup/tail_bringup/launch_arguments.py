@@ -12,7 +12,9 @@ Choices: every argument has a default that runs as it is -- the main job's
 experiment (3 g at 18 Hz, the right tail plucked by 5 ue) for 10 s of rig time
 with open-loop (zero-law) controllers, so ``ros2 launch tail_bringup
 rig.launch.py`` does something and ends; ``duration_s:=0`` runs until Ctrl-C.
-A launch ends when the plant process exits (:data:`END_OF_RUN_PROCESS`): the
+A launch ends when the plant process exits (:data:`END_OF_RUN_PROCESS`; with
+``rig:=emulator|udp`` the bridge's, :func:`end_of_run_process`, which ends the run at
+``duration_s`` of its target's samples the same way, ramping the outputs to 0 V): the
 plant runs with ``shutdown_when_done`` whenever the run has an end, and the
 launch file's ``OnProcessExit`` handler on it emits ``Shutdown``, which stops
 the controllers, the generator and the recorder (the recorder closes its bag
@@ -34,10 +36,11 @@ from tail_excitation.generator_settings import GeneratorSettings, program_from_s
 from tail_excitation.programs import write_program
 from tail_identification.plan import PlanSettings, identification_plan
 
-from .graph import NodeSpec, node_specs
+from .graph import END_OF_RUN, NodeSpec, node_specs
 from .graph_spec import ControllerSpec, GraphSpec, PlantSpec
 
-__all__ = ["RigLaunchArguments", "IdentificationLaunchArguments", "END_OF_RUN_PROCESS", "declared_arguments",
+__all__ = ["RigLaunchArguments", "IdentificationLaunchArguments", "END_OF_RUN_PROCESS", "end_of_run_process",
+           "declared_arguments",
            "arguments_from_strings", "launch_nodes", "identification_launch_nodes", "launch_security",
            "launch_node_options"]
 
@@ -74,9 +77,19 @@ class RigLaunchArguments:
     identification: bool = param(False, description="also start the identification node (live runs)")
     keystore: str = param("", description="DDS-Security keystore (tail_keystore create DIR): each node runs in its "
                           "enclave, Enforce mode; empty = security off")
+    rig: str = param("sim", description="what drives the graph: sim (the plant simulator), emulator (the rig bridge "
+                     "and the emulated target, real time) or udp (the bridge to a target at target_host:target_port)",
+                     choices=("sim", "emulator", "udp"))
+    target_host: str = param("127.0.0.1", description="rig:=udp: the real-time target's address")
+    target_port: int = param(25000, description="rig:=udp: the target's UDP port (rig:=emulator: a free one)", ge=1,
+                             le=65535)
+    calibration_file: str = param("", description="rig:=emulator|udp: the rig's calibration file; empty = the "
+                                  "shipped one")
 
     def __post_init__(self) -> None:
         validate(self)
+        if self.rig != "sim" and self.keystore:
+            raise ConfigError(f"rig:={self.rig} with keystore is not supported yet; leave keystore empty")
         if self.right_law == "none" and self.left_law == "none" and self.mode == "lockstep":
             raise ConfigError("right_law and left_law are both none: a lockstep plant would run free and outpace "
                               "every subscriber; give one tail a law (zero is open loop) or use mode:=realtime")
@@ -169,7 +182,18 @@ def rig_graph(args: RigLaunchArguments) -> GraphSpec:
     plant["wait_for_controllers"] = "both" if len(present) == 2 else present[0] if present else "none"
     if args.record:
         plant["min_strain_subscribers"] = 1 + int(len(present) == 2)  # the recorder (and a controller) first
-    return GraphSpec(PlantSpec.from_parameters(plant), generator, controllers).with_session()
+    bridge: dict[str, Any] = {}
+    if args.rig == "udp":
+        bridge.update(target_host=args.target_host, target_port=args.target_port)
+    if args.rig != "sim" and args.calibration_file:
+        bridge["calibration_file"] = args.calibration_file
+    return GraphSpec(PlantSpec.from_parameters(plant), generator, controllers, rig=args.rig,
+                     bridge=bridge).with_session()
+
+
+def end_of_run_process(args) -> str:
+    """The process whose exit ends a launch: the plant simulator, or with ``rig:=emulator|udp`` the rig bridge."""
+    return END_OF_RUN[getattr(args, "rig", "sim")]
 
 
 def launch_nodes(args: RigLaunchArguments) -> list[NodeSpec]:
@@ -224,10 +248,15 @@ def launch_security(args, nodes: list[NodeSpec]):
 def launch_node_options(spec: NodeSpec, security=None) -> dict[str, Any]:
     """The keyword arguments of the ``launch_ros`` ``Node`` that starts ``spec`` (in its enclave with ``security``).
 
+    A plain process (the emulated target): the ``cmd`` and ``name`` of a ``launch.actions.ExecuteProcess``.
     With security: ``ros_arguments`` ``--enclave <the node's enclave>`` and ``additional_env`` the
     ``ROS_SECURITY_*`` variables (:meth:`tail_security.bringup.Security.environment`); what a
     :class:`~tail_bringup.graph.ProcessGraph` passes each process too.
     """
+    if spec.plain:
+        from .graph import executable_path
+
+        return {"cmd": [executable_path(spec.package, spec.executable), *spec.arguments], "name": spec.name}
     options: dict[str, Any] = {"package": spec.package, "executable": spec.executable, "namespace": spec.namespace,
                                "parameters": [{**spec.parameters, "use_sim_time": spec.use_sim_time}]}
     if security is not None:

@@ -18,7 +18,9 @@ from tail_bringup.launch_arguments import (
     RigLaunchArguments,
     arguments_from_strings,
     declared_arguments,
+    end_of_run_process,
     identification_launch_nodes,
+    launch_node_options,
     launch_nodes,
     rig_graph,
 )
@@ -94,6 +96,36 @@ def test_the_identification_launch_runs_the_plans_experiment_recorded(tmp_path):
     assert specs[-2].parameters["program_file"] == str(tmp_path / "clamped_left_program.yaml") and program
 
 
+def test_rig_emulator_starts_the_target_the_arming_step_and_the_bridge_in_place_of_the_plant():
+    args = arguments_from_strings(RigLaunchArguments, {"rig": "emulator", "duration_s": "4", "seed": "3"})
+    specs = launch_nodes(args)
+    names = [s.name for s in specs]
+    assert names == ["right_controller", "left_controller", "excitation_generator", "emulated_target", "rig_arming",
+                     "rig_bridge"] and end_of_run_process(args) == "rig_bridge"
+    target, arming, bridge = specs[3:]
+    assert target.plain and launch_node_options(target)["cmd"][0].endswith("tail_emulated_target")
+    port = bridge.parameters["target_port"]
+    cmd = list(target.arguments)
+    assert cmd[cmd.index("--port") + 1] == str(port) and cmd[cmd.index("--seed") + 1] == "3"
+    assert bridge.parameters["duration_s"] == 4.0 and bridge.parameters["shutdown_when_done"] is True
+    assert bridge.parameters["hello_after_segments"] == 1  # (the program's pluck at 0.5 s is not lost)
+    session = bridge.parameters["session_id"]
+    assert session and all(s.parameters["session_id"] == session for s in specs[:3])
+    assert not arming.plain and arming.executable == "tail_arm_rig"
+
+
+def test_rig_udp_starts_only_the_bridge_to_the_given_target_and_refuses_a_bad_port():
+    args = arguments_from_strings(RigLaunchArguments, {"rig": "udp", "target_host": "10.0.0.7", "target_port": "4000"})
+    specs = launch_nodes(args)
+    assert [s.name for s in specs][-2:] == ["rig_arming", "rig_bridge"] and not any(s.plain for s in specs)
+    assert specs[-1].parameters["target_host"] == "10.0.0.7" and specs[-1].parameters["target_port"] == 4000
+    with pytest.raises(ConfigError, match="target_port"):
+        arguments_from_strings(RigLaunchArguments, {"rig": "udp", "target_port": "70000"})
+    with pytest.raises(ConfigError, match="rig"):
+        arguments_from_strings(RigLaunchArguments, {"rig": "hardware"})
+    assert end_of_run_process(_defaults(RigLaunchArguments)) == END_OF_RUN_PROCESS
+
+
 def test_the_default_graph_runs_as_it_is(ros_domain):
     # The launch's default graph, shortened, in one process: it runs and its plant finishes.
     graph = rig_graph(RigLaunchArguments(duration_s=0.6))
@@ -113,4 +145,4 @@ def test_the_launch_files_use_only_launch_launch_ros_and_the_bring_up(name):
     assert imported <= {"launch", "launch_ros", "tail_bringup"}, imported
     assert "generate_launch_description" in {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
     actions = (repository_root() / "ros2_ws/src/tail_bringup/tail_bringup/launch_actions.py").read_text()
-    assert "OnProcessExit" in actions and "Shutdown" in actions and "END_OF_RUN_PROCESS" in actions
+    assert "OnProcessExit" in actions and "Shutdown" in actions and "end_of_run_process" in actions

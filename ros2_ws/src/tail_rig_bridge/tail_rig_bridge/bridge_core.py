@@ -32,6 +32,9 @@ sample -- a repeated answer is sent again unchanged.
 * no sample from the target for ``target_timeout_s`` (measured by a
   :class:`tail_common.supervision.SilenceTimer`: a stall of the bridge itself is not the target's silence)
   disarms, reports an error, and needs an explicit re-arm once the target is back;
+* the run ends after ``duration_s`` of rig time (0: never): no sample past it is published, the outputs
+  ramp to 0 V at the slew limit and disarm, ``state`` on ``/diagnostics`` turns ``done`` (what the plant
+  simulator does at its ``duration_s``); the target keeps sampling, answered with 0 V;
 * every such event is queued in :attr:`BridgeCore.events` (level, one line) for the log and ``/diagnostics``.
 
 **Real time**: :class:`tail_common.realtime.LoopAccount` per awaited tail: a sample is "published" when
@@ -79,6 +82,11 @@ class BridgeSettings:
                                  ge=1, le=10)
     wait_for_controllers: str = param("both", description="tails whose commands the real-time account expects",
                                       choices=WAIT_CHOICES)
+    duration_s: float = param(0.0, description="end the run after this much rig time (samples x period): ramp to "
+                              "0 V, disarm, publish no further sample; 0 = run until stopped", unit="s", ge=0.0)
+    hello_after_segments: int = param(0, description="say HELLO (start the target's run) only once this many "
+                                      "excitation segments are held, so that the program starts at sample 0; 0 = at "
+                                      "once", ge=0)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -130,6 +138,8 @@ class BridgeCore:
         self._segments: list = []
         self._last_hello = -1e300
         self.last_gap: tuple[int, int] | None = None
+        self.done = False  # the run reached duration_s
+        self.end_k = (round(settings.duration_s * 1e9 / self.period_ns) if settings.duration_s > 0 else None)
         self.counters = collections.Counter({
             "samples": 0, "lost_samples": 0, "duplicate_samples": 0, "reordered_samples": 0,
             "target_late_samples": 0, "target_overrange_samples": 0, "target_clipped_samples": 0,
@@ -147,6 +157,8 @@ class BridgeCore:
         """Periodic supervision (the node's timer, every few tens of ms): HELLO, target loss."""
         now = self._clock()
         if not self.connected:
+            if len(self._segments) < self.settings.hello_after_segments:
+                return
             if now - self._last_hello >= self.settings.hello_period_s:
                 self._last_hello = now
                 self._send(protocol.encode_hello(self.session))
@@ -185,6 +197,9 @@ class BridgeCore:
             for segment in self._segments:
                 self._forward(segment)
         k = d.counter + self.offset
+        if self.end_k is not None and k >= self.end_k:
+            self._end_of_run(k, wall_ns)
+            return None
         if k <= self.last_k:
             self.counters["duplicate_samples" if k == self.last_k else "reordered_samples"] += 1
             return None
@@ -208,6 +223,24 @@ class BridgeCore:
         return BridgeSample(k, k * self.period_ns, (cal.strain_ue(v[0]), cal.strain_ue(v[1])),
                             (cal.force_ue_per_s2(v[3]), cal.force_ue_per_s2(v[4])), cal.base_accel_m_s2(v[2]),
                             d.status)
+
+    def _end_of_run(self, k: int, wall_ns: int) -> None:
+        """A sample past ``duration_s``: not published; the outputs ramp to 0 V and disarm (as an e-stop)."""
+        if not self.done:
+            self.done = True
+            if self.last_k >= 0:
+                self.account.close(self.last_k)
+            self._event("info", f"end of the run at sample {self.end_k} (duration_s = {self.settings.duration_s:g}): "
+                        "ramping to 0 V and disarming; no further sample is published")
+            self.estop("end of the run")
+        if self.armed:  # (the ramp: the bridge's own answers, at the target's counter)
+            values = [self.limiter.apply(i, 0.0) for i in range(len(TAILS))]
+            self._send_command(k, (0, 1), tuple(values), armed=True, wall_ns=wall_ns, account=False)
+            if self.limiter.voltage_v == [0.0, 0.0]:
+                self._disarm()
+                self._event("info", f"outputs at 0 V and disarmed at target sample {k - self.offset}")
+        else:
+            self._send_command(k, (0, 1), (0.0, 0.0), armed=False, wall_ns=wall_ns, account=False)
 
     # -- safety at each sample ----------------------------------------------------------------
     def _supervise(self, k: int, wall_ns: int) -> None:
@@ -237,7 +270,7 @@ class BridgeCore:
             self._event("warn", f"e-stop complete at sample {k}: outputs at 0 V, disarmed; re-arm to continue")
 
     def _send_command(self, k: int, tails: tuple[int, ...], pzt_v: tuple[float, float], armed: bool,
-                      wall_ns: int) -> None:
+                      wall_ns: int, account: bool = True) -> None:
         status = protocol.ARMED if armed else 0
         for i in tails:
             status |= protocol.VALID_BITS[i]
@@ -247,11 +280,13 @@ class BridgeCore:
         self.counters["commands_sent"] += 1
         for i in tails:
             self._sent[i] = (k, data)
-            if TAILS[i] in self.account.channels:
+            if account and TAILS[i] in self.account.channels:
                 self.account.answered(TAILS[i], k, wall_ns)
 
     def on_command(self, tail: str, stamp_ns: int, voltage_v: float, wall_ns: int) -> None:
         """A controller's command for the sample stamped ``stamp_ns`` (the node decoded it)."""
+        if self.done:
+            return  # (the run has ended: the bridge ramps the outputs itself)
         i = TAILS.index(tail)
         k, rest = divmod(stamp_ns, self.period_ns)
         if rest or k > self.last_k:
@@ -280,7 +315,9 @@ class BridgeCore:
 
     # -- the operator ---------------------------------------------------------------------------
     def arm(self) -> tuple[bool, str]:
-        """Enable the outputs; refused (False, why) without a target or during an e-stop ramp."""
+        """Enable the outputs; refused (False, why) without a target, during an e-stop ramp or after the run."""
+        if self.done:
+            return False, "the run has ended (duration_s): start a new run to arm again"
         if not self.connected:
             return False, "no target connected: cannot arm (is the target running and reachable?)"
         if self.estopping:
@@ -337,6 +374,7 @@ class BridgeCore:
             "connected": str(self.connected).lower(),
             "armed": str(self.armed).lower(),
             "estopping": str(self.estopping).lower(),
+            "state": "done" if self.done else "running" if self.connected else "waiting",
             "error": self.error or "",
             "sample": self.last_k,
             "last_gap": "" if self.last_gap is None else f"{self.last_gap[0]}-{self.last_gap[1]}",

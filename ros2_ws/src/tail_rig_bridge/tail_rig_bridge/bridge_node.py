@@ -65,6 +65,10 @@ class RigBridgeNode(Node):
                                          read_only=True)
         session_id = declare_value(self, "session_id", "", "names this run of the rig; empty = a random one",
                                    read_only=True)
+        self.shutdown_when_done = declare_value(self, "shutdown_when_done", False,
+                                                "exit the process once the run has ended (duration_s) and the "
+                                                "outputs are at 0 V", read_only=True)
+        self._reported_done = False
         self.clock_period_samples = declare_value(self, "clock_period_samples", 100,
                                                   "publish /clock every this many samples", read_only=True)
         declare_config(self, "calibration", load_calibration(calibration_file or None))
@@ -176,7 +180,9 @@ class RigBridgeNode(Node):
                     logger.warn(text)
                 else:
                     logger.info(text)
-        if any(level != "info" for level, _ in events):
+        done = self.core.done and not self._reported_done
+        if done or any(level != "info" for level, _ in events):
+            self._reported_done = self._reported_done or done
             self._publish_diagnostics()
 
     # -- the graph ----------------------------------------------------------------------------
@@ -228,10 +234,12 @@ class RigBridgeNode(Node):
     def _publish_diagnostics(self) -> None:
         with self._lock:
             values = {**self.core.summary(), **self.counters}
-            error, connected, armed = self.core.error, self.core.connected, self.core.armed
+            error, connected, armed, done = self.core.error, self.core.connected, self.core.armed, self.core.done
             t_ns = max(self.core.last_k, 0) * self.core.period_ns
         if error:
             level, message = DiagnosticStatus.ERROR, error
+        elif done:
+            level, message = DiagnosticStatus.OK, "run ended (duration_s)" + ("" if not armed else ", ramping to 0 V")
         elif not connected:
             level, message = DiagnosticStatus.WARN, "waiting for the target"
         else:
@@ -256,7 +264,14 @@ class RigBridgeNode(Node):
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run tail_rig_bridge tail_rig_bridge``."""
-    raise SystemExit(run_node("rig_bridge", RigBridgeNode, args))
+    raise SystemExit(run_node("rig_bridge", RigBridgeNode, args, exit_code=_exit_code))
+
+
+def _exit_code(node: RigBridgeNode) -> int | None:
+    """0 once a run with ``shutdown_when_done`` has ended with its outputs at 0 V and disarmed, else None."""
+    if node.shutdown_when_done and node.core.done and not node.core.armed and node._reported_done:
+        return 0
+    return None
 
 
 if __name__ == "__main__":

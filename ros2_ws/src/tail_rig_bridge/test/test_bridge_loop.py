@@ -211,3 +211,23 @@ def test_a_foreign_session_target_is_refused_and_nothing_is_armed(loops):
     assert not loop.bridge.arm()[0] and not loop.bridge.armed
     (level, text), = [e for e in loop.bridge.events if "session" in e[1]]
     assert "\n" not in text and "another graph" in text
+
+
+def test_the_run_ends_at_its_duration_ramps_to_zero_disarms_and_publishes_nothing_after(loops):
+    n = 400
+    loop = _connected(loops(target_config=QUIET, settings=BridgeSettings(duration_s=n * 0.0005),
+                            answer=lambda s: {t: 100.0 for t in TAILS}))
+    assert loop.bridge.arm()[0]
+    loop.step(n + 200)
+    assert loop.bridge.done and not loop.bridge.armed and loop.bridge.summary()["state"] == "done"
+    assert [s.k for s in loop.published][-1] == n - 1 and len({s.k for s in loop.published}) == len(loop.published)
+    assert loop.target.output_v == [0.0, 0.0] and not loop.target.armed
+    by_tail = _wire_checks(loop)  # (the end ramp at the slew limit, never a step)
+    assert max(by_tail[0]) > n  # the bridge kept answering past the end, with 0 V
+    assert not loop.bridge.arm()[0]
+
+
+def test_hello_waits_for_the_programs_segments_when_told(loops):
+    loop = loops(target_config=QUIET, settings=BridgeSettings(hello_after_segments=1))
+    loop.step(50)
+    assert not loop.bridge.connected and loop.bridge.counters["hellos"] == 0 and loop.target.k == -1
