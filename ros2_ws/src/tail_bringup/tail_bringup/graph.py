@@ -204,7 +204,7 @@ def executable_path(package: str, executable: str) -> str:
 
 
 #: Node names that differ from their executable's.
-NODE_NAMES = {"identification_node": "identification"}
+NODE_NAMES = {"identification_node": "identification", "tail_rig_bridge": "rig_bridge", "tail_arm_rig": "rig_arming"}
 
 
 @dataclasses.dataclass(frozen=True)

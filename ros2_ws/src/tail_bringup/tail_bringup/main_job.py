@@ -106,9 +106,17 @@ class MainJobSpec:
     domain_id: int = param(-1, description="ROS domain id; -1 = the environment's ROS_DOMAIN_ID", ge=-1, le=232)
     keystore: str = param("", description="DDS-Security keystore (tail_keystore create DIR): every node in its own "
                           "process and its enclave, Enforce mode (implies processes); empty = security off")
+    rig: str = param("sim", description="sim: the lockstep plant simulator; emulator: the rig bridge and the emulated "
+                     "target in real time (implies processes; the identification part is skipped)",
+                     choices=("sim", "emulator"))
 
     def __post_init__(self) -> None:
         validate(self)
+        if self.rig != "sim":
+            if self.keystore or self.neural:
+                raise ConfigError(f"--rig {self.rig} runs neither with --keystore nor --neural yet; use --rig sim")
+            object.__setattr__(self, "processes", True)  # (the bridge and its target are processes)
+            object.__setattr__(self, "skip_identification", True)  # (its experiments run on the simulator)
         if self.keystore:
             object.__setattr__(self, "processes", True)  # (an in-process graph is one participant, one identity)
         if not self.min_duration_s <= self.max_duration_s:
@@ -144,17 +152,22 @@ def run_main_job(spec: MainJobSpec) -> dict:
     if spec.neural:
         return run_neural_comparison(spec, program_file)
     response_hz = 0.5 * spec.frequency_hz  # principal parametric resonance responds at W/2
-    record, fault, wall_s, bag = _run_graph(spec, out, program_file, ControllerSpec({"law": "zero"}),
-                                            response_hz, "logs", "open_loop")
+    record, fault, wall_s, bag, bridge = _run_graph(spec, out, program_file, ControllerSpec({"law": "zero"}),
+                                                    response_hz, "logs", "open_loop")
     summary = _report(spec, out, record, response_hz, wall_s, fault, settled_flag=_final_settled(record, response_hz))
     summary["bag"] = str(bag)
+    if bridge is not None:
+        summary["realtime"] = realtime_account(bridge)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2))
     if not spec.open_loop_only and not fault:
         cubic = ControllerSpec({"law": "cubic_velocity", "cubic_velocity.gain_s_per_ue2": spec.cubic_gain_s_per_ue2})
-        closed, closed_fault, closed_wall, closed_bag = _run_graph(spec, out, program_file, cubic,
-                                                                   response_hz, "logs_closed_loop", "cubic_feedback")
+        closed, closed_fault, closed_wall, closed_bag, closed_bridge = _run_graph(
+            spec, out, program_file, cubic, response_hz, "logs_closed_loop", "cubic_feedback")
         summary["closed_loop"] = _closed_loop_report(spec, out, summary, record, closed, response_hz, closed_wall,
                                                      closed_fault)
         summary["closed_loop"]["bag"] = str(closed_bag)
+        if closed_bridge is not None:
+            summary["closed_loop"]["realtime"] = realtime_account(closed_bridge)
         summary["fault"] = summary["fault"] or closed_fault
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
     if not spec.skip_identification and not summary["fault"]:
@@ -167,10 +180,11 @@ def _run_graph(spec: MainJobSpec, out: pathlib.Path, program_file: pathlib.Path,
                response_hz: float, log_folder: str, run_name: str):
     """One run through the node graph, recorded into a bag under ``bag_dir``, until both tails settle.
 
-    Returns (record read back from the bag, fault or None, wall s, bag path).
+    Returns (record read back from the bag, fault or None, wall s, bag path, the bridge's last diagnostics
+    values or None).
     """
     graph = GraphSpec(PlantSpec.from_parameters({"rig.seed": spec.seed}),
-                      GeneratorSettings(program_file=str(program_file)), {t: controller for t in TAILS})
+                      GeneratorSettings(program_file=str(program_file)), {t: controller for t in TAILS}, rig=spec.rig)
 
     live = SettledEnd(response_hz, spec.min_duration_s)
 
@@ -189,7 +203,27 @@ def _run_graph(spec: MainJobSpec, out: pathlib.Path, program_file: pathlib.Path,
     # collector see, and so the same figures.
     record = _without_commands_in_flight(read_bag(bag_path))
     end_s = SettledEnd(response_hz, spec.min_duration_s).update(record)
-    return (record if end_s is None else _before(record, end_s)), run.fault, run.wall_s, bag_path
+    return (record if end_s is None else _before(record, end_s)), run.fault, run.wall_s, bag_path, run.bridge
+
+
+#: The bridge's real-time figures the report keeps (its ``/diagnostics`` keys: LoopAccount
+#: and the bridge's counters).
+REALTIME_KEYS = ("recorder_missing", "samples", "lost_samples", "duplicate_samples", "reordered_samples", "target_late_samples",
+                 "rt_samples", "rt_missed_samples", "rt_missed_fraction", "rt_late_right", "rt_late_left",
+                 "rt_late_answers", "rt_latency_mean_us", "rt_latency_p50_us", "rt_latency_p99_us",
+                 "rt_latency_max_us", "rt_latency_histogram_us")
+
+
+def realtime_account(bridge: dict) -> dict:
+    """The run's real-time account from the bridge's last ``/diagnostics`` values (numbers where they are)."""
+    out = {}
+    for key in REALTIME_KEYS:
+        value = bridge.get(key)
+        try:
+            out[key] = float(value) if "." in str(value) else int(value)
+        except (TypeError, ValueError):
+            out[key] = value
+    return out
 
 
 class SettledEnd:
@@ -264,6 +298,7 @@ def _report(spec, out: pathlib.Path, record, response_hz: float, wall_s: float, 
         "phase_relation": "trivial (both at rest)" if trivial else phase_relation(dphi),
         "fault": fault,
         "mode": "processes" if spec.processes else "in-process",
+        "rig": spec.rig,
     }
     data = np.column_stack([t, record.strain_ue, record.base_accel_g])
     np.savetxt(out / "strain.csv", data, delimiter=",", fmt="%.9g",

@@ -147,6 +147,8 @@ class RecordedRun:
     stopped_early: bool
     #: Why the lockstep run is invalid (a wall-clock fallback fired), None when it is valid; see record_run.
     invalid: str | None = None
+    #: The rig bridge's last ``/diagnostics`` values (counters, the real-time account), None without a bridge.
+    bridge: dict | None = None
 
 
 def _subscribers_per_strain_topic(spec: GraphSpec, collect: bool) -> int:
@@ -273,6 +275,7 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
 
     from tail_common.ros.node_main import make_executor
     from tail_plant_sim.settings import STATUS_NAME as PLANT_STATUS_NAME
+    from tail_rig_bridge.bridge_node import STATUS_NAME as BRIDGE_STATUS_NAME
 
     env = dict(os.environ)
     if domain_id is not None:
@@ -285,8 +288,10 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
     bag_path = recording.bag_path
     if log_dir:
         log_dir.mkdir(parents=True, exist_ok=True)
-    graph = graph.with_plant(shutdown_when_done=False)
-    graph_nodes = {(spec.namespace or "") + "/" + spec.executable for spec in node_specs(graph)}
+    graph = graph.with_plant(shutdown_when_done=False).with_session()  # (one session, one target port)
+    # (the nodes whose parameters the bag must hold: not the emulated target, no node, nor the arming step,
+    # which exits once it armed the bridge)
+    graph_nodes = {spec.node_name for spec in node_specs(graph) if not spec.plain and spec.name != "rig_arming"}
     wall0 = time.monotonic()
     deadline = None if timeout_s is None else wall0 + timeout_s
     context = rclpy.Context()
@@ -298,12 +303,19 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
     monitor.create_subscription(ClockMsg, "/clock", lambda m: rig_time.__setitem__(0, ns_from_stamp(m.clock) * 1e-9),
                                 10)
     plant_end: dict[str, str] = {}  # the plant's diagnostics values once its state is done or faulted
+    bridge_status: dict[str, str] = {}  # the bridge's newest diagnostics values (rig emulator / udp)
 
     def on_diagnostics(msg) -> None:
         for status in msg.status:
             values = {v.key: v.value for v in status.values}
             if status.name == PLANT_STATUS_NAME and values.get("state") in ("done", "faulted") and not plant_end:
                 plant_end.update(values, message=status.message)
+            elif status.name == BRIDGE_STATUS_NAME:  # (rig emulator / udp: the bridge's account, its end)
+                bridge_status.clear()
+                bridge_status.update(values, message=status.message)
+                if values.get("state") == "done" and values.get("armed") == "false" and not plant_end:
+                    # The published samples are the bridge's count (lost ones never are).
+                    plant_end.update(values, message=status.message, sample=values.get("samples", "0"))
 
     monitor.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
     executor = make_executor(context)
@@ -316,10 +328,11 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
     try:
         wait_for_recorder(monitor, executor, recorder, 30.0)
         with ProcessGraph(graph, env=env, log_dir=str(log_dir) if log_dir else None, security=security) as processes:
-            plant_proc = processes.processes["plant_simulator"]
+            end_of_run = processes.end_of_run
+            plant_proc = processes.processes[end_of_run]
             while not plant_end and plant_proc.poll() is None:
                 executor.spin_once(timeout_sec=0.05)
-                _check_processes(processes.processes, recorder, log_dir)
+                _check_processes(processes.processes, recorder, log_dir, end_of_run)
                 tick(rig_time[0])
                 if stop is not None and stop(monitor if collect else None):
                     stopped = True
@@ -327,16 +340,19 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
                 if deadline is not None and time.monotonic() > deadline:
                     raise TimeoutError(f"the run did not finish within {timeout_s:g} s of wall time")
             if plant_proc.poll() is not None:
-                raise BagError(f"plant_simulator exited with code {plant_proc.returncode} during the run"
-                               + (f"; see {log_dir / 'plant_simulator.log'}" if log_dir else ""))
+                raise BagError(f"{end_of_run} exited with code {plant_proc.returncode} during the run"
+                               + (f"; see {log_dir / (end_of_run + '.log')}" if log_dir else ""))
             if plant_end.get("state") == "faulted":
                 fault = f"the plant faulted: {plant_end['message']}"
             tick(rig_time[0], force=True)
             samples = int(plant_end.get("sample", 0))
             topics = [strain_topic(t) for t in TAILS] + [BASE_ACCEL_TOPIC] + [
                 command_topic(t) for t in graph.present_tails]
-            _wait_for_recorder_to_catch_up(monitor, executor, recorder, graph_nodes,
-                                           {topic: samples for topic in topics}, CATCH_UP_WAIT_S)
+            missing = _wait_for_recorder_to_catch_up(monitor, executor, recorder, graph_nodes,
+                                                     {topic: samples for topic in topics}, CATCH_UP_WAIT_S,
+                                                     strict=graph.rig == "sim")
+            if missing:  # (a real-time rig: the recorder cannot pace it, what it missed is said, not hidden)
+                bridge_status["recorder_missing"] = ", ".join(sorted(missing))
             # Let the recorder take the last messages before the graph goes away.
             time.sleep(QUIET_S)
         recorder.send_signal(signal.SIGINT)
@@ -354,7 +370,7 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
         monitor.destroy_node()
         rclpy.shutdown(context=context)
     return RecordedRun(bag_path, rig_time[0], time.monotonic() - wall0, fault, None, stopped,
-                       plant_end.get("invalid_reason") or None)
+                       plant_end.get("invalid_reason") or None, dict(bridge_status) or None)
 
 
 def _last_line(log_dir, name: str) -> str:
@@ -368,19 +384,28 @@ def _last_line(log_dir, name: str) -> str:
     return f": {lines[-1][:300]}" if lines else ""
 
 
-def _check_processes(processes: Mapping[str, subprocess.Popen], recorder: subprocess.Popen, log_dir) -> None:
-    """Stop the run at once when a graph process or the recorder has exited before the plant's end."""
+def _check_processes(processes: Mapping[str, subprocess.Popen], recorder: subprocess.Popen, log_dir,
+                     end_of_run: str = "plant_simulator") -> None:
+    """Stop the run at once when a graph process or the recorder has exited before the plant's end.
+
+    The arming step (``rig_arming``) exits by design once it armed the bridge: only a failure counts.
+    """
     for name, proc in [*processes.items(), ("bag_recorder", recorder)]:
-        if name != "plant_simulator" and proc.poll() is not None:
+        if name == "rig_arming" and proc.poll() == 0:
+            continue
+        if name != end_of_run and proc.poll() is not None:
             raise BagError(f"{name} exited with code {proc.returncode} during the run{_last_line(log_dir, name)}"
                            + (f" (log {log_dir / (name + '.log')})" if log_dir else ""))
 
 
 def _wait_for_recorder_to_catch_up(node, executor, process: subprocess.Popen, fqns: set[str],
-                                   counts: Mapping[str, int], timeout_s: float) -> None:
+                                   counts: Mapping[str, int], timeout_s: float, strict: bool = True) -> set[str]:
     """Ask the recorder process (``/bag_recorder/status``) until it has every node's parameters and message.
 
-    Every node in ``fqns``, and at least ``counts[topic]`` messages on each topic.
+    Every node in ``fqns``, and at least ``counts[topic]`` messages on each topic. Returns what is
+    missing after ``timeout_s`` when not ``strict`` (a real-time rig through the bridge, which no
+    recorder paces: a recorder starved of CPU loses messages, and the run says how many); raises
+    :class:`BagError` then when ``strict`` (the lockstep plant, which the recorder paces).
     """
     from std_srvs.srv import Trigger
 
@@ -403,12 +428,14 @@ def _wait_for_recorder_to_catch_up(node, executor, process: subprocess.Popen, fq
                         f"{topic} ({received.get(topic, 0)} of {n} messages)" for topic, n in counts.items()
                         if received.get(topic, 0) < n}
                     if not missing:
-                        return
+                        return set()
             end = time.monotonic() + 0.2
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.05)
     finally:
         node.destroy_client(client)
+    if not strict:
+        return missing
     raise BagError(f"bag_recorder did not get {', '.join(sorted(missing))} within {timeout_s:g} s of the run's end "
                    "(node parameters or messages): the bag would be incomplete")
 
