@@ -208,7 +208,8 @@ def _run_graph(spec: MainJobSpec, out: pathlib.Path, program_file: pathlib.Path,
 
 #: The bridge's real-time figures the report keeps (its ``/diagnostics`` keys: LoopAccount
 #: and the bridge's counters).
-REALTIME_KEYS = ("recorder_missing", "samples", "lost_samples", "duplicate_samples", "reordered_samples", "target_late_samples",
+REALTIME_KEYS = ("recorder_missing", "samples", "lost_samples", "duplicate_samples", "reordered_samples",
+                 "target_late_samples",
                  "rt_samples", "rt_missed_samples", "rt_missed_fraction", "rt_late_right", "rt_late_left",
                  "rt_late_answers", "rt_latency_mean_us", "rt_latency_p50_us", "rt_latency_p99_us",
                  "rt_latency_max_us", "rt_latency_histogram_us")
