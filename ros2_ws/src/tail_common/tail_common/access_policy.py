@@ -139,9 +139,10 @@ class Enclave:
     call: tuple[str, ...] = ()
 
 
-#: Nodes of the tools (monitor and operator enclaves): this project's monitors, and ros2cli's (``ros2 param``,
+#: Nodes of the tools (monitor and operator enclaves): this project's monitors and the bridge's arming step
+#: (``tail_arm_rig``, in the operator enclave), and ros2cli's (``ros2 param``,
 #: ``ros2 service``, ``ros2 topic``: ``/_ros2cli_<pid>``, without parameter services).
-TOOL_NODES = ("/experiment_monitor", "/sample_collector", "/_ros2cli_*")
+TOOL_NODES = ("/experiment_monitor", "/sample_collector", "/rig_arming", "/_ros2cli_*")
 #: What every participant of the rig does whatever its role.
 _PUBLIC_READ = (RIG_DESCRIPTION_TOPIC, CLOCK_TOPIC, SEGMENTS_TOPIC)
 _PLUMBING_PUBLISH = (ROSOUT_TOPIC, PARAMETER_EVENTS_TOPIC, DIAGNOSTICS_TOPIC, AUDIT_TOPIC)
