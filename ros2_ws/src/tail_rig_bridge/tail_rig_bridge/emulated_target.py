@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import heapq
+import math
 import select
 import socket
 import sys
@@ -146,6 +147,7 @@ class EmulatedTarget:
         self._from_bridge = DelayLine(config.network, rng)
         self.session = 0  # the bound session (0: unbound)
         self.peer: tuple | None = None
+        self.last_heard_ns: int | None = None  # the newest datagram of the bound session from the bridge
         self.start_ns: int | None = None
         self.k = -1  # the newest sample sent
         self.armed = False
@@ -188,12 +190,15 @@ class EmulatedTarget:
                 self.session, self.peer, self.start_ns = d.session, address, now_ns
             elif d.session != self.session:
                 self.counters["foreign_hellos"] += 1
+                return
             else:
                 self.peer = address
+            self.last_heard_ns = now_ns
             return
         if d.session != self.session or self.session == 0:
             self.counters["foreign_datagrams"] += 1
             return
+        self.last_heard_ns = now_ns
         if d.kind == protocol.SEGMENT:
             self._segments.setdefault(d.counter, d.text)
             self._push_segments()
@@ -307,16 +312,27 @@ class EmulatedTarget:
         return min(times) if times else None
 
 
-def run(target: EmulatedTarget, duration_s: float = 0.0, clock=time.monotonic_ns) -> None:
-    """Pace ``target`` by ``clock`` until ``duration_s`` of samples (0: forever) or a fault."""
+def run(target: EmulatedTarget, duration_s: float = 0.0, clock=time.monotonic_ns,
+        exit_after_silence_s: float = 0.0) -> str:
+    """Pace ``target`` by ``clock`` until ``duration_s`` of samples (0: forever), a fault, or a silent bridge.
+
+    ``exit_after_silence_s`` > 0: once bound to a bridge, stop when nothing of its session has arrived
+    for that long (the bridge is gone: an emulator left behind by a killed bring-up stops by itself
+    instead of simulating for nobody). A real target would keep sampling at 0 V; the emulator is a
+    process of the bring-up. Returns why it stopped.
+    """
     n = int(round(duration_s * 1e9 / target.period_ns)) if duration_s > 0 else None
+    silence_ns = int(exit_after_silence_s * 1e9)
     while target.fault is None and (n is None or target.k < n):
         now = clock()
+        if silence_ns > 0 and target.last_heard_ns is not None and now - target.last_heard_ns > silence_ns:
+            return f"nothing from the bridge for {exit_after_silence_s:g} s: stopping"
         target.tick(now)
         nxt = target.next_event_ns()
         wait_s = 0.05 if nxt is None else max(0.0, (nxt - clock()) * 1e-9)
         if wait_s > 0:
             select.select([target.sock], [], [], min(wait_s, 0.05))
+    return "fault" if target.fault is not None else "duration reached"
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -326,6 +342,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--calibration", default=None, help="calibration file (default: the shipped one)")
     p.add_argument("--model-file", default=None, help="plant parameter file (default: the shipped identified set)")
     p.add_argument("--duration-s", type=float, default=0.0, help="stop after this much rig time (0: never)")
+    p.add_argument("--exit-after-silence-s", type=float, default=60.0,
+                   help="once bound, stop when the bridge has sent nothing for this long (0: never; default 60)")
     for f in dataclasses.fields(TargetConfig):
         if f.name != "network":
             p.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default,
@@ -340,6 +358,8 @@ def main(argv=None) -> int:
     """Entry point of ``tail_emulated_target``: one line and exit code 2 for a bad argument or file."""
     args = _parser().parse_args(argv)
     try:
+        if not (math.isfinite(args.exit_after_silence_s) and args.exit_after_silence_s >= 0):
+            raise ConfigError(f"--exit-after-silence-s = {args.exit_after_silence_s:g}: must be >= 0 (0: never)")
         network = NetworkConfig(**{f.name: getattr(args, f"net_{f.name}") for f in dataclasses.fields(NetworkConfig)})
         fields = [f.name for f in dataclasses.fields(TargetConfig) if f.name != "network"]
         config = TargetConfig(network=network, **{name: getattr(args, name) for name in fields})
@@ -357,7 +377,9 @@ def main(argv=None) -> int:
     print(f"tail_emulated_target: listening on {args.bind}:{sock.getsockname()[1]} at "
           f"{calibration.sample_rate_hz:g} Hz", file=sys.stderr, flush=True)
     try:
-        run(target, args.duration_s)
+        why = run(target, args.duration_s, exit_after_silence_s=args.exit_after_silence_s)
+        if why.startswith("nothing from the bridge"):
+            print(f"tail_emulated_target: {why}", file=sys.stderr)
     except KeyboardInterrupt:
         pass
     finally:

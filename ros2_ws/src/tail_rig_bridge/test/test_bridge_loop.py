@@ -1,13 +1,15 @@
 """Bridge core + emulated target over UDP on 127.0.0.1, on an explicit clock: order, safety, the wire."""
 
+import itertools
 import math
+import select
 
 import pytest
 
 from tail_common.parameters import TAILS
 from tail_rig_bridge import protocol
 from tail_rig_bridge.bridge_core import BridgeSettings
-from tail_rig_bridge.emulated_target import NetworkConfig, TargetConfig
+from tail_rig_bridge.emulated_target import NetworkConfig, TargetConfig, run
 from tail_rig_bridge.testing import Loop
 
 QUIET = TargetConfig(strain_noise_rms_v=0.0, accelerometer_noise_rms_g=0.0)
@@ -231,3 +233,21 @@ def test_hello_waits_for_the_programs_segments_when_told(loops):
     loop = loops(target_config=QUIET, settings=BridgeSettings(hello_after_segments=1))
     loop.step(50)
     assert not loop.bridge.connected and loop.bridge.counters["hellos"] == 0 and loop.target.k == -1
+
+
+def test_an_emulator_whose_bridge_went_silent_stops_by_itself():
+    # Explicit clock: 1 ms per look. Bound by a HELLO, then nothing: run() returns once the silence exceeds
+    # the limit, not before. (An emulator never bound has heard nothing and keeps waiting for its bridge.)
+    loop = Loop()
+    try:
+        assert loop.target.last_heard_ns is None
+        loop.bridge_sock.sendto(protocol.encode_hello(loop.bridge.session), loop.target_sock.getsockname())
+        assert select.select([loop.target_sock], [], [], 5.0)[0]  # (on its way over loopback: a bound)
+        clock = itertools.count(10**12, 1_000_000)
+        why = run(loop.target, clock=lambda: next(clock), exit_after_silence_s=0.2)
+        assert why == "nothing from the bridge for 0.2 s: stopping"
+        stopped_ns = next(clock)
+        assert loop.target.k > 0  # (it sampled while it waited)
+        assert 0.2 < (stopped_ns - loop.target.last_heard_ns) * 1e-9 < 0.2 + 0.01
+    finally:
+        loop.close()
