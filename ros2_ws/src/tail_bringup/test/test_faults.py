@@ -201,8 +201,8 @@ def test_a_second_rig_on_the_domain_refuses_to_start_or_is_ignored_and_the_first
         program_file, ros_domain, ros_env, tmp_path):
     # A second graph started on the domain of a running one: its plant refuses to start once it sees the
     # first rig's (older) description -- or, if it started before discovery showed it the other one, both
-    # run and each ignores the other's traffic (session ids), counted. Either way the first run stays valid
-    # and bit-identical to the ROS-free simulation.
+    # run and each ignores the other's traffic (session ids; the other's description counted once it is
+    # seen). Either way the first run stays valid and bit-identical to the ROS-free simulation.
     duration = 1.0
     ref = simulate(PLANT, RIG, load_program(program_file), duration, make_controllers(PLANT, RIG, START))
     spec = GraphSpec.from_parameters({"duration_s": duration}, {"program_file": str(program_file)},
@@ -229,7 +229,10 @@ def test_a_second_rig_on_the_domain_refuses_to_start_or_is_ignored_and_the_first
                 # It started before discovery showed it the first rig: it ran, ignoring the first's traffic.
                 # Its own run may be invalid (exit 4, said in its log): its start-up wait counts publishers on the
                 # command topics, and the first graph's controllers publish there too.
-                assert plant_b.returncode in (0, 4) and "another rig is on this ROS domain" in log, log
+                # Whether it also saw the first rig's description before its 1 s run ended depends on how fast
+                # discovery matched the latched topic (not bounded in time: seen both ways here); the traffic of
+                # the two is kept apart by the session ids either way, which is what the first run shows below.
+                assert plant_b.returncode in (0, 4), log
         collector = first.extra[0]
         first.spin_until(lambda: all(len(collector._command[t]) >= 2000 for t in TAILS), timeout_s=5,
                          stop_when_done=False)
@@ -237,8 +240,7 @@ def test_a_second_rig_on_the_domain_refuses_to_start_or_is_ignored_and_the_first
         plant = first.plant
         assert plant.invalid_reason is None
         if not refused:
-            # Both ran: each saw the other's description and counts it. (A second plant that refused at once may
-            # be gone before the first graph matched its latched description: nothing to count then.)
+            # Both ran and the first graph, which outlived the second, saw its description: counted.
             assert plant.counters["foreign_rigs"] >= 1
             assert all(n.counters["bad_rig_descriptions"] >= 1 for n in first.controllers.values())
     assert np.array_equal(record.strain_ue, ref.strain_ue) and np.array_equal(record.voltage_v, ref.voltage_v)
@@ -262,7 +264,7 @@ def test_the_plants_command_timeout_does_not_count_a_stall_of_its_own_process(ro
 
     from tail_plant_sim.plant_node import PlantSimulatorNode
 
-    def run(stall_at_s):
+    def run(stall_at_s, answered_before=True):
         clock = _Clock()
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=ros_domain)
@@ -271,12 +273,14 @@ def test_the_plants_command_timeout_does_not_count_a_stall_of_its_own_process(ro
                 rclpy.parameter.Parameter("wait_for_excitation", value=False),
                 rclpy.parameter.Parameter("duration_s", value=0.01)])  # (after the timeout it runs free: 20 samples)
             plant._present = {t: True for t in TAILS}  # (as if both controllers were matched)
+            if answered_before:  # (as if both had answered once: a first answer waits the start-up timeout)
+                plant._last_answered_ns = {t: 0 for t in TAILS}
             plant.state = "running"
             plant._started_wall = clock()
             plant.rig.hold_excitation()
             plant._advance_ready()  # publishes sample 0 and waits for both answers
             t0, fired = clock.t, None
-            for i in range(1, 200):  # (steps of 1/16 s: exact in binary, so the expected instants are exact)
+            for i in range(1, 400):  # (steps of 1/16 s: exact in binary, so the expected instants are exact)
                 clock.t = t0 + 0.0625 * i + (5.0 if stall_at_s is not None and 0.0625 * i > stall_at_s else 0.0)
                 plant._watchdog()
                 if plant.counters["command_timeouts_right"]:
@@ -292,6 +296,10 @@ def test_the_plants_command_timeout_does_not_count_a_stall_of_its_own_process(ro
     fired, stalls, invalid = run(0.5)
     # 0.5 s of timely checks, the 5.0625 s gap counted as 0.25 s, then 0.25 s more: 1 s of silence at 5.8125 s.
     assert fired == 5.8125 and stalls == 1 and "did not answer within 1 s" in invalid
+    # A controller's first answer is part of the start-up (its reader may still be matching the plant's writer on
+    # a loaded machine): it gets startup_timeout_s (10 s), not the 1 s command timeout.
+    fired, stalls, invalid = run(None, answered_before=False)
+    assert fired == 10.0 and stalls == 0 and "did not answer within 10 s" in invalid
 
 
 def test_a_controller_process_stalled_past_the_command_timeout_makes_the_lockstep_run_invalid(

@@ -35,7 +35,8 @@ Fail-safe (the plant drives the actuators, so it has the last word):
   (:class:`tail_common.actuator_limits.ActuatorLimiter`: amplitude, and slew per
   sample of the rig's clock), whatever a command asked for; what exceeded them
   is counted;
-* a tail whose controller stopped answering (a lockstep timeout, no command in
+* a tail whose controller stopped answering (a lockstep timeout -- ``startup_timeout_s``
+  for its first answer, ``command_timeout_s`` after --, no command in
   real time for ``command_timeout_s``, or no controller at start) is driven to
   0 V -- ramped at the slew limit by the same limiter -- never held at its
   last command;
@@ -476,18 +477,32 @@ class PlantSimulatorNode(Node):
         missing = self._awaited_now()
         if not missing:
             return
-        if waited >= self.settings.command_timeout_s:
-            for t in missing:
+        timed_out = [t for t in missing if waited >= self._answer_timeout_s(t)]
+        if timed_out:
+            for t in timed_out:
+                limit_s = self._answer_timeout_s(t)
                 self.counters[f"command_timeouts_{t}"] += 1
                 self._present[t] = False
                 self.get_logger().warn(
                     f"{t} controller did not answer sample {self._published_k} within "
-                    f"{self.settings.command_timeout_s:g} s: ramping its tail to 0 V, not waiting for it")
-                self._invalidate(f"the {t} controller did not answer within {self.settings.command_timeout_s:g} s")
+                    f"{limit_s:g} s: ramping its tail to 0 V, not waiting for it")
+                self._invalidate(f"the {t} controller did not answer within {limit_s:g} s")
             self._advance_ready()
         elif now - self._last_send >= self.settings.resend_period_s:
             self.counters["resends"] += 1
             self._send_sample(self._sample_ns, clock=False)
+
+    def _answer_timeout_s(self, tail: str) -> float:
+        """How long a lockstep sample waits for ``tail``'s answer: its first answer belongs to the start-up.
+
+        A controller answers its first sample only once the middleware has matched the plant's strain
+        writer to its reader from both sides, which on a loaded machine can take longer than one
+        ``command_timeout_s``; until a tail has answered once it gets ``startup_timeout_s`` (the wait
+        for controllers at start), after that ``command_timeout_s``.
+        """
+        if self._last_answered_ns[tail] < 0:
+            return max(self.settings.command_timeout_s, self.settings.startup_timeout_s)
+        return self.settings.command_timeout_s
 
     # -- real time ----------------------------------------------------------------------
     def _realtime_supervision(self, now: float) -> None:

@@ -30,7 +30,8 @@ class PlantNodeSettings:
     wait_for_excitation: bool = param(True, description="wait for the excitation generator's first segment")
     min_strain_subscribers: int = param(
         0, description="also wait until each strain topic has this many subscribers (e.g. recorders)", ge=0)
-    command_timeout_s: float = param(1.0, description="wall time before a missing answer is a timeout",
+    command_timeout_s: float = param(1.0, description="wall time before a missing answer is a timeout (a "
+                                     "controller's first answer: startup_timeout_s)",
                                      unit="s", gt=0.0)
     resend_period_s: float = param(0.1, description="re-send an unanswered sample after this wall time",
                                    unit="s", gt=0.0)
