@@ -74,6 +74,7 @@ from tail_common.errors import BagError, ConfigError
 from tail_common.files import load_yaml_file
 from tail_common.json_documents import decode_document
 from tail_common.parameters import TAILS
+from tail_common.process_lifetime import exit_with_parent
 from tail_common.ros.description import subscribe_rig_description
 from tail_common.ros.node_main import freeze_startup_objects, make_executor
 from tail_common.ros.parameter_guard import AUDIT_QOS, guard_parameters
@@ -538,6 +539,7 @@ def main(args=None) -> None:
     Like :func:`tail_common.ros.node_main.run_node`, but with its own SIGINT/SIGTERM
     handling so that a clean stop first takes what was already delivered.
     """
+    exit_with_parent("bag_recorder")
     apply_rig_transport()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     signals = threading.Event()

@@ -35,6 +35,7 @@ from rclpy.parameter import Parameter
 
 from tail_common.access_policy import enclave_of_node
 from tail_common.errors import ConfigError
+from tail_common.process_lifetime import child_environment
 from tail_common.ros.collector import SampleCollector
 from tail_common.ros.node_main import freeze_startup_objects, make_executor
 from tail_common.ros.transport import apply_rig_transport
@@ -342,8 +343,10 @@ class ProcessGraph:
             os.makedirs(self.log_dir, exist_ok=True)
             out = open(os.path.join(self.log_dir, f"{name}.log"), "wb")
             self._logs.append(out)
-        self.processes[name] = subprocess.Popen([executable_path(package, executable), *args], env=self.env,
-                                                stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+        # (Each ends with this process even when this one is killed: tail_common.process_lifetime.)
+        self.processes[name] = subprocess.Popen([executable_path(package, executable), *args],
+                                                env=child_environment(self.env), stdout=out,
+                                                stderr=subprocess.STDOUT, start_new_session=True)
 
     def spin_until_plant_exits(self, executor, timeout_s: float, linger_s: float = 1.0) -> int | None:
         """Spin ``executor`` (this process's own nodes, e.g. a collector) until the plant process exits.

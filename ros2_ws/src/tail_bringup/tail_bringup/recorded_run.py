@@ -65,6 +65,7 @@ from tail_common.access_policy import ENCLAVE_ROOT, enclave_of_node
 from tail_common.config import from_mapping, to_mapping
 from tail_common.errors import BagError, InvalidRunError
 from tail_common.parameters import TAILS
+from tail_common.process_lifetime import child_environment
 from tail_common.ros.collector import SampleCollector
 from tail_common.ros.stamps import ns_from_stamp
 from tail_common.topics import BASE_ACCEL_TOPIC, PROGRESS_TOPIC, command_topic, strain_topic
@@ -446,7 +447,7 @@ def start_recorder_process(params: Mapping[str, Any], env: Mapping[str, str], ou
     args = ros_args(params, enclave=enclave)
     if name:
         args[1:1] = ["-r", f"__node:={name}"]
-    return subprocess.Popen([executable_path("tail_bags", "bag_recorder"), *args], env=dict(env),
+    return subprocess.Popen([executable_path("tail_bags", "bag_recorder"), *args], env=child_environment(env),
                             stdout=output, stderr=subprocess.STDOUT, start_new_session=True)
 
 

@@ -14,6 +14,14 @@ and says so. The priority is applied to every thread that exists (``/proc/self/t
 middleware's receive and event threads were created when the node's participant was, and the
 threads created later inherit the policy of the thread that creates them.
 
+BLAS thread pools: numpy's and scipy's OpenBLAS each start worker threads (one per core) that
+busy-wait for work. Under SCHED_FIFO such a worker never yields to its caller's thread of the same
+priority on the same core: a controller computing its velocity filter's ``expm`` at start-up was
+found spinning both cores for minutes (and deaf to SIGTERM). A real-time process therefore limits
+every BLAS library to one thread -- the caller's -- before it raises its priority
+(:func:`limit_blas_threads`; the rig's matrices are a few rows, a pool only costs). Libraries loaded
+later start with one thread too (``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS``, ``MKL_NUM_THREADS``).
+
 Linux's real-time throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default) keeps
 a runaway FIFO thread from locking up the machine; the rig's loops sleep between samples.
 """
@@ -25,10 +33,14 @@ import ctypes.util
 import dataclasses
 import os
 
-__all__ = ["RealtimeReport", "configure_realtime", "MCL_CURRENT", "MCL_FUTURE"]
+__all__ = ["RealtimeReport", "configure_realtime", "limit_blas_threads", "BLAS_THREAD_VARIABLES", "MCL_CURRENT",
+           "MCL_FUTURE"]
 
 MCL_CURRENT = 1
 MCL_FUTURE = 2
+
+#: Environment variables that set the thread count of a BLAS library when it is loaded.
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +65,16 @@ def _threads() -> list[int]:
         return [0]
 
 
+def limit_blas_threads() -> int:
+    """One thread for every BLAS library loaded now and loaded later; returns how many are loaded now."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    for name in BLAS_THREAD_VARIABLES:
+        os.environ[name] = "1"
+    threadpool_limits(limits=1, user_api="blas")
+    return sum(1 for pool in threadpool_info() if pool.get("user_api") == "blas")
+
+
 def configure_realtime(priority: int = 0, lock_memory: bool = False, cpus: tuple[int, ...] | None = None,
                        what: str = "this process") -> RealtimeReport:
     """Apply SCHED_FIFO at ``priority`` (1-99; 0 = leave the scheduling alone), mlockall, CPU affinity.
@@ -64,6 +86,9 @@ def configure_realtime(priority: int = 0, lock_memory: bool = False, cpus: tuple
     if priority:
         if not 1 <= priority <= 99:
             raise ValueError(f"real-time priority {priority} out of range; accepted: 1..99 (0 = off)")
+        libraries = limit_blas_threads()
+        lines.append(("info", f"{what}: BLAS limited to one thread ({libraries} libraries loaded): pool workers "
+                              "busy-wait, and under SCHED_FIFO they starve the loop"))
         refused = []
         for tid in _threads():
             try:

@@ -1,10 +1,15 @@
 """Real-time accounting with explicit clocks: the sample clock, deadlines, latency histogram, stalls, OS set-up."""
 
+import json
 import os
+import subprocess
+import sys
+import textwrap
 
 import numpy as np
 import pytest
 
+from tail_common import realtime_os
 from tail_common.realtime import HISTOGRAM_EDGES_US, LatencyHistogram, LoopAccount, SampleClock
 from tail_common.realtime_os import configure_realtime
 
@@ -100,7 +105,34 @@ def test_realtime_set_up_reports_what_it_applied_and_a_clear_line_for_what_the_o
         raise PermissionError(1, "Operation not permitted")
 
     monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    monkeypatch.setattr(realtime_os, "limit_blas_threads", lambda: 2)  # (tested in a process of its own below)
     report = configure_realtime(50, what="the plant")
     assert report.priority is None and not report.fully_applied
-    (level, line), = report.lines
+    (blas_level, blas_line), (level, line) = report.lines
+    assert blas_level == "info" and blas_line.startswith("the plant: BLAS limited to one thread (2 libraries")
     assert level == "warn" and "the plant: SCHED_FIFO priority 50 refused" in line and "CAP_SYS_NICE" in line
+
+
+BLAS_CHECK = textwrap.dedent("""
+    import json, os
+    import numpy
+    from threadpoolctl import threadpool_info
+    before = [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"]
+    from tail_common.realtime_os import configure_realtime
+    report = configure_realtime(1, what="check")   # (SCHED_FIFO 1 granted or refused: either way)
+    import scipy.linalg   # a BLAS library loaded after the set-up
+    scipy.linalg.expm(numpy.eye(4))
+    after = [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"]
+    print(json.dumps({"before": before, "after": after, "lines": report.lines}))
+""")
+
+
+def test_a_realtime_process_runs_every_blas_library_on_one_thread_also_those_loaded_later():
+    """OpenBLAS pool workers busy-wait; under SCHED_FIFO they starved a controller's expm (realtime_os docstring)."""
+    env = {k: v for k, v in os.environ.items() if k not in realtime_os.BLAS_THREAD_VARIABLES}
+    out = subprocess.run([sys.executable, "-c", BLAS_CHECK], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    assert result["before"] == [os.cpu_count()]  # numpy's pool, one worker per core, before the set-up
+    assert len(result["after"]) == 2 and result["after"] == [1, 1]  # numpy's and scipy's, each on its caller
+    assert result["lines"][0][1].startswith("check: BLAS limited to one thread (1 libraries loaded)")

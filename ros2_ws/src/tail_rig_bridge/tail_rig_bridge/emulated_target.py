@@ -37,6 +37,7 @@ import numpy as np
 from tail_common.config import param, validate
 from tail_common.errors import ConfigError, EscapeFault, TestbedError
 from tail_common.parameters import PlantParameters, load_plant_parameters
+from tail_common.process_lifetime import exit_with_parent
 from tail_common.segments import decode as decode_segment
 from tail_model.rig import RigConfig, RigSimulator
 
@@ -356,6 +357,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Entry point of ``tail_emulated_target``: one line and exit code 2 for a bad argument or file."""
+    exit_with_parent("tail_emulated_target")
     args = _parser().parse_args(argv)
     try:
         if not (math.isfinite(args.exit_after_silence_s) and args.exit_after_silence_s >= 0):

@@ -176,9 +176,11 @@ def run_node(name: str, factory: Callable, args=None, exit_code: Callable | None
     from rclpy.executors import ExternalShutdownException
 
     from ..errors import ConfigError
+    from ..process_lifetime import exit_with_parent
     from ..security import check_process_security
     from .transport import apply_rig_transport
 
+    exit_with_parent(name)
     try:  # (a bad keystore or enclave: one line here, not rcl's error from inside the node's creation)
         check_parameter_files(sys.argv if args is None else args)
         warning = check_process_security(sys.argv if args is None else args)

@@ -25,10 +25,12 @@ def main(argv=None) -> int:
     import rclpy
     from rclpy.node import Node
 
+    from tail_common.process_lifetime import exit_with_parent
     from tail_common.ros.node_main import make_executor
 
     from ..arming import arm_rig
 
+    exit_with_parent("tail_arm_rig")
     rclpy.init(args=ros_args)
     node = Node("rig_arming")
     executor = make_executor()
