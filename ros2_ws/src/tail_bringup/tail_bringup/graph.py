@@ -31,7 +31,9 @@ import time
 from typing import Any, Callable, Mapping
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.parameter import Parameter
+from rclpy.task import Future
 
 from tail_common.access_policy import enclave_of_node
 from tail_common.errors import ConfigError
@@ -52,6 +54,10 @@ __all__ = ["InProcessGraph", "ProcessGraph", "NodeSpec", "node_specs", "ros_args
 
 #: Parameters of the plant and controllers that share a process with other nodes (InProcessGraph).
 SHARED_PROCESS = {"realtime_priority": 0, "lock_memory": False}
+#: :meth:`InProcessGraph.spin_until` checks its condition on a timer of this period among the executor's events
+#: (wall time), not once per event: one round of a Python loop per event cost the in-process lockstep graph a
+#: fifth of its speed (``benchmarks/lockstep_rtf.py``, "all in one process").
+CONDITION_CHECK_PERIOD_S = 0.001
 
 
 def _overrides(params: Mapping[str, Any]) -> list[Parameter]:
@@ -136,22 +142,44 @@ class InProcessGraph:
     def spin_once(self, timeout_sec: float = 0.05) -> None:
         """Serve one round of callbacks; a configuration error a node met in a callback is raised here."""
         self.executor.spin_once(timeout_sec=timeout_sec)
+        self._raise_fatal()
+
+    def _fatal(self) -> Exception | None:
         for node in self.nodes:
             fatal = getattr(node, "fatal_error", None)
             if fatal is not None:
-                raise fatal
+                return fatal
+        return None
+
+    def _raise_fatal(self) -> None:
+        fatal = self._fatal()
+        if fatal is not None:
+            raise fatal
 
     def spin_until(self, condition: Callable[[], bool], timeout_s: float | None = None,
                    stop_when_done: bool = True) -> bool:
         """Spin until ``condition()`` (or, with ``stop_when_done``, the plant is done); False on timeout."""
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
-        while not condition():
-            if stop_when_done and self.plant.done:
-                return condition()
-            if deadline is not None and time.monotonic() > deadline:
-                return False
-            self.spin_once()
-        return True
+        finished = Future()
+
+        def check() -> None:
+            if (condition() or (stop_when_done and self.plant.done) or self._fatal() is not None
+                    or (deadline is not None and time.monotonic() > deadline)):
+                finished.set_result(None)
+
+        check()
+        if not finished.done():
+            # Events are served inside the executor, the condition checked by a timer among them (not
+            # one round of this Python loop per event).
+            timer = self.plant.create_timer(CONDITION_CHECK_PERIOD_S, check,
+                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+            try:
+                while not finished.done():  # (with no timeout this rclpy's EventsExecutor never returns)
+                    self.executor.spin_until_future_complete(finished, timeout_sec=0.1)
+            finally:
+                self.plant.destroy_timer(timer)
+        self._raise_fatal()
+        return condition()
 
     def close(self) -> None:
         """Destroy every node and shut the private context down."""
