@@ -174,15 +174,20 @@ def graph_cpu(rig_seconds: float, domain: int, transport: str) -> dict:
     with ProcessGraph(spec, env=env, log_dir=logs) as g:
         log = os.path.join(logs, "plant_simulator.log")
         pids = {name: p.pid for name, p in g.processes.items()}
-        # Wait for the run to be under way: the plant's CPU time grows steadily once it runs.
+        # Wait for the run to be under way -- the generator logs its first step when the plant asks for it --
+        # and a little more: the window must hold no start-up (imports alone cost each process about a
+        # second of CPU; an earlier version of this script, which took growing plant CPU for the start,
+        # charged it to the steps).
+        generator_log = os.path.join(logs, "excitation_generator.log")
         deadline = time.monotonic() + 120
-        last = _cpu_s(pids["plant_simulator"])
         while time.monotonic() < deadline:
-            time.sleep(0.5)
-            now = _cpu_s(pids["plant_simulator"])
-            if now - last > 0.2:
-                break
-            last = now
+            time.sleep(0.1)
+            with open(generator_log, errors="replace") as f:
+                if "step 1/" in f.read():
+                    break
+        else:
+            raise RuntimeError(f"the run did not start (logs in {logs})")
+        time.sleep(0.5)
         cpu0 = {n: _cpu_s(p) for n, p in pids.items()}
         sw0 = {n: _switches(p) for n, p in pids.items()}
         t0 = time.monotonic()
