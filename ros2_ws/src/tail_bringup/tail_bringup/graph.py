@@ -288,7 +288,8 @@ def _bridge_specs(spec: GraphSpec, session: dict) -> list[NodeSpec]:
         if "calibration_file" in bridge:
             args += ["--calibration", bridge["calibration_file"]]
         for name, value in options.items():
-            args += [f"--{name.replace('_', '-')}", str(value)]
+            values = value if isinstance(value, (list, tuple)) else (value,)  # ((right, left): two arguments)
+            args += [f"--{name.replace('_', '-')}", *(str(v) for v in values)]
         out.append(NodeSpec("emulated_target", "tail_rig_bridge", "tail_emulated_target", None, {}, False,
                             arguments=tuple(args), plain=True))
     out.append(NodeSpec("rig_arming", "tail_rig_bridge", "tail_arm_rig", None, {}, False))

@@ -61,6 +61,7 @@ from .graph_spec import ControllerSpec, GraphSpec, PlantSpec
 from .main_job_identification import run_identification
 from .run_output import watched_run
 from .neural_comparison import run_neural_comparison
+from .realtime_report import realtime_account
 from .recorded_run import Recording, record_run
 
 __all__ = ["MainJobSpec", "run_main_job", "parametric_resonance_program"]
@@ -107,7 +108,7 @@ class MainJobSpec:
     keystore: str = param("", description="DDS-Security keystore (tail_keystore create DIR): every node in its own "
                           "process and its enclave, Enforce mode (implies processes); empty = security off")
     rig: str = param("sim", description="sim: the lockstep plant simulator; emulator: the rig bridge and the emulated "
-                     "target in real time (implies processes; the identification part is skipped)",
+                     "target in real time (implies processes; the identification experiments too)",
                      choices=("sim", "emulator"))
 
     def __post_init__(self) -> None:
@@ -116,7 +117,6 @@ class MainJobSpec:
             if self.keystore or self.neural:
                 raise ConfigError(f"--rig {self.rig} runs neither with --keystore nor --neural yet; use --rig sim")
             object.__setattr__(self, "processes", True)  # (the bridge and its target are processes)
-            object.__setattr__(self, "skip_identification", True)  # (its experiments run on the simulator)
         if self.keystore:
             object.__setattr__(self, "processes", True)  # (an in-process graph is one participant, one identity)
         if not self.min_duration_s <= self.max_duration_s:
@@ -204,27 +204,6 @@ def _run_graph(spec: MainJobSpec, out: pathlib.Path, program_file: pathlib.Path,
     record = _without_commands_in_flight(read_bag(bag_path))
     end_s = SettledEnd(response_hz, spec.min_duration_s).update(record)
     return (record if end_s is None else _before(record, end_s)), run.fault, run.wall_s, bag_path, run.bridge
-
-
-#: The bridge's real-time figures the report keeps (its ``/diagnostics`` keys: LoopAccount
-#: and the bridge's counters).
-REALTIME_KEYS = ("recorder_missing", "samples", "lost_samples", "duplicate_samples", "reordered_samples",
-                 "target_late_samples",
-                 "rt_samples", "rt_missed_samples", "rt_missed_fraction", "rt_late_right", "rt_late_left",
-                 "rt_late_answers", "rt_latency_mean_us", "rt_latency_p50_us", "rt_latency_p99_us",
-                 "rt_latency_max_us", "rt_latency_histogram_us")
-
-
-def realtime_account(bridge: dict) -> dict:
-    """The run's real-time account from the bridge's last ``/diagnostics`` values (numbers where they are)."""
-    out = {}
-    for key in REALTIME_KEYS:
-        value = bridge.get(key)
-        try:
-            out[key] = float(value) if "." in str(value) else int(value)
-        except (TypeError, ValueError):
-            out[key] = value
-    return out
 
 
 class SettledEnd:

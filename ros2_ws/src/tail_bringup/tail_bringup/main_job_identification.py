@@ -23,10 +23,21 @@ Choices where the dissertation is silent:
   1 s (measured: the paced run goes about 1.6x as fast; what a crash can lose grows to 5 s of an
   experiment that is rerun).
 * ``--skip-identification`` leaves the part out.
+
+Through the rig bridge (``--rig emulator``) the same experiments run through the bridge and the emulated
+target in real time, each experiment's rig facts (rate, substeps, clamped tail, seed, initial state,
+noise) handed to both by :func:`~tail_bringup.emulated_rig.through_emulator` (the calibration file in
+the experiment's log folder). No recorder paces a real-time rig: samples lost between target and bridge
+or missed by the recorder are counted per experiment (``realtime``: the bridge's account) and show as
+gaps in the bag's stamps, which the identification refuses (one line naming the first gap) -- the part
+then reports that line instead of a table (``error``). The true values are the emulated target's model
+(the shipped parameter set; a bridge's bag carries no model), and the coupled sweep is re-simulated on
+the experiment's rig configuration.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import pathlib
 import time
 
@@ -43,7 +54,9 @@ from tail_identification.pipeline import (
 )
 from tail_identification.plan import PlanSettings, identification_plan
 
+from .emulated_rig import through_emulator
 from .graph_spec import GraphSpec, PlantSpec
+from .realtime_report import format_realtime, realtime_account
 from .recorded_run import Recording, record_run
 from .run_output import watched_run
 
@@ -61,7 +74,7 @@ def run_identification(spec, out: pathlib.Path) -> dict:
     wall0 = time.monotonic()
     params = load_plant_parameters()
     stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-    bags, walls = [], {}
+    bags, walls, rigs, realtime = [], {}, {}, {}
     plan = identification_plan(params, PlanSettings(seed=spec.seed))
     print(f"identification: {len(plan)} experiments, {sum(e.duration_s for e in plan):g} s of rig time recorded "
           "open loop, then identified from the bags -- this takes minutes (ETA on each progress line)", flush=True)
@@ -73,6 +86,9 @@ def run_identification(spec, out: pathlib.Path) -> dict:
         graph = GraphSpec(PlantSpec.from_parameters({**experiment.rig, "wait_for_controllers": "none"}),
                           GeneratorSettings(program_file=str(program_file)), {t: None for t in TAILS})
         log_dir = out / f"logs_identification_{experiment.name}"
+        rigs[experiment.name] = graph.plant.rig
+        if spec.rig == "emulator":
+            graph = through_emulator(graph, log_dir)
         with watched_run(experiment.name.replace("_", " "), log_dir, experiment.duration_s) as progress:
             run = record_run(graph, Recording(bag, experiment.duration_s, processes=spec.processes,
                                               recorder={"segment_duration_s": SEGMENT_DURATION_S}, log_dir=log_dir,
@@ -82,9 +98,19 @@ def run_identification(spec, out: pathlib.Path) -> dict:
             raise ConfigError(f"identification experiment {experiment.name} faulted: {run.fault}")
         bags.append(bag)
         walls[experiment.name] = run.wall_s
-    ident, runs = identify_bags(bags)
-    true = runs[0].true_parameters
+        if run.bridge is not None:
+            realtime[experiment.name] = realtime_account(run.bridge)
+    try:
+        ident, runs = identify_bags(bags)
+    except ConfigError as err:
+        if spec.rig == "sim":
+            raise
+        return {"bags": [str(b) for b in bags], "error": str(err), "realtime": realtime, "run_wall_time_s": walls,
+                "wall_time_s": time.monotonic() - wall0}
+    true = runs[0].true_parameters or params  # (a bridge's bag: the emulated target's model, the shipped set)
     coupled = next(r for r in runs if r.kind == "coupled")
+    if coupled.simulated_rig is None:  # (a bridge's bag: re-simulate on the experiment's rig)
+        coupled = dataclasses.replace(coupled, simulated_rig=rigs["coupled"])
     comparison = reproduce_response(coupled, ident.parameters)
     write_parameter_file(out / PARAMETER_FILE, ident)
     rows = [{"parameter": r["parameter"], "unit": r["unit"], "true": r["true"], "identified": r["estimate"].value,
@@ -94,13 +120,20 @@ def run_identification(spec, out: pathlib.Path) -> dict:
             "report": format_report(ident, true),
             "response_check": {"worst_relative_error": comparison.worst_relative_error,
                                "steps": len(comparison.force_g)},
-            "run_wall_time_s": walls, "wall_time_s": time.monotonic() - wall0}
+            "run_wall_time_s": walls, "wall_time_s": time.monotonic() - wall0,
+            **({"realtime": realtime} if realtime else {})}
 
 
 def print_identification(part: dict) -> None:
     """Print the identification part of the summary."""
     print(f"identification from the job's own bags ({len(part['bags'])} experiments, "
           f"{part['wall_time_s']:.1f} s wall): clamped sweeps + free decays, coupled sweep")
+    for name, account in part.get("realtime", {}).items():
+        for line in format_realtime(account, controllers=False):
+            print(f"  {name}: {line}")
+    if "error" in part:
+        print(f"  not identified: {part['error']}")
+        return
     for line in part["report"].splitlines():
         print(f"  {line}")
     check = part["response_check"]

@@ -312,7 +312,7 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
                 plant_end.update(values, message=status.message)
             elif status.name == BRIDGE_STATUS_NAME:  # (rig emulator / udp: the bridge's account, its end)
                 bridge_status.clear()
-                bridge_status.update(values, message=status.message)
+                bridge_status.update(values, message=status.message, _received=str(time.monotonic()))
                 if values.get("state") == "done" and values.get("armed") == "false" and not plant_end:
                     # The published samples are the bridge's count (lost ones never are).
                     plant_end.update(values, message=status.message, sample=values.get("samples", "0"))
@@ -327,7 +327,8 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
     fault = None
     try:
         wait_for_recorder(monitor, executor, recorder, 30.0)
-        with ProcessGraph(graph, env=env, log_dir=str(log_dir) if log_dir else None, security=security) as processes:
+        with ProcessGraph(graph, env=env, log_dir=str(log_dir) if log_dir else None, security=security) as processes, \
+                _disarmed_at_exit(processes.processes.get("rig_bridge"), monitor, executor, bridge_status) as disarm:
             end_of_run = processes.end_of_run
             plant_proc = processes.processes[end_of_run]
             while not plant_end and plant_proc.poll() is None:
@@ -336,6 +337,7 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
                 tick(rig_time[0])
                 if stop is not None and stop(monitor if collect else None):
                     stopped = True
+                    disarm()  # (the run ends here: outputs to 0 V now, not when the graph goes away)
                     break
                 if deadline is not None and time.monotonic() > deadline:
                     raise TimeoutError(f"the run did not finish within {timeout_s:g} s of wall time")
@@ -371,6 +373,63 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
         rclpy.shutdown(context=context)
     return RecordedRun(bag_path, rig_time[0], time.monotonic() - wall0, fault, None, stopped,
                        plant_end.get("invalid_reason") or None, dict(bridge_status) or None)
+
+
+#: Wall time (s) a run stopped early gives the bridge to ramp to 0 V and report itself disarmed.
+DISARM_WAIT_S = 10.0
+
+
+@contextlib.contextmanager
+def _disarmed_at_exit(bridge: subprocess.Popen | None, node, executor, bridge_status: Mapping[str, str]):
+    """Yields ``disarm()``; on leaving the block (an early stop, an error, Ctrl-C) the bridge is disarmed first.
+
+    ``bridge`` is the rig bridge's process (None: no bridge, nothing to do).
+
+    A run through the rig bridge that ends before the bridge's own end (``stop``, an exception, a
+    KeyboardInterrupt) would otherwise leave the outputs armed until its process is stopped (then only
+    the target's watchdog drives 0 V). ``disarm()`` asks ``/rig/arm`` false -- the bridge ramps both
+    tails to 0 V at the slew limit, then disarms -- and waits (at most :data:`DISARM_WAIT_S`) until its
+    ``/diagnostics`` say ``armed: false``; once per run, and not at all after the bridge's own end or exit.
+    """
+    done = [bridge is None]
+
+    def disarm() -> None:
+        if done[0] or bridge.poll() is not None or (bridge_status.get("state") == "done"
+                                                    and bridge_status.get("armed") == "false"):
+            return
+        done[0] = True
+        _disarm_bridge(node, executor, bridge_status, DISARM_WAIT_S)
+
+    try:
+        yield disarm
+    finally:
+        disarm()
+
+
+def _disarm_bridge(node, executor, bridge_status: Mapping[str, str], timeout_s: float) -> bool:
+    """Ask the bridge to ramp to 0 V and disarm (``/rig/arm`` false); True once it reports itself disarmed."""
+    from std_srvs.srv import SetBool
+
+    from tail_common.topics import ARM_SERVICE
+
+    client = node.create_client(SetBool, ARM_SERVICE)
+    deadline = time.monotonic() + timeout_s
+    try:
+        while not client.service_is_ready() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        if not client.service_is_ready():
+            return False
+        asked = time.monotonic()
+        future = client.call_async(SetBool.Request(data=False))
+        while not future.done() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        # (the bridge publishes /diagnostics once the ramp completed: a warning event)
+        while time.monotonic() < deadline and not (bridge_status.get("armed") == "false"
+                                                   and float(bridge_status.get("_received", 0.0)) > asked):
+            executor.spin_once(timeout_sec=0.05)
+        return bridge_status.get("armed") == "false"
+    finally:
+        node.destroy_client(client)
 
 
 def _last_line(log_dir, name: str) -> str:

@@ -65,7 +65,7 @@ from .estimates import Estimate
 from .force_response_fit import ForceResponseFit, fit_force_response, measurement_windows, sweep_points
 from .modal import FreeDecay, free_decay
 
-__all__ = ["METHODS", "run_kind", "check_kinds", "IdentificationRun", "ClampedTail", "identify_clamped",
+__all__ = ["METHODS", "gap_message", "run_kind", "check_kinds", "IdentificationRun", "ClampedTail", "identify_clamped",
            "identify_coupling", "Identification", "identify", "identify_bags", "write_parameter_file", "report_rows",
            "format_report", "ResponseComparison", "reproduce_response"]
 
@@ -110,11 +110,7 @@ class IdentificationRun:
         period = 1.0 / self.rig.sample_rate_hz
         gaps = np.flatnonzero(np.abs(np.diff(t) - period) > 0.25 * period)
         if len(gaps):
-            lost = int(round((t[-1] - t[0]) / period)) + 1 - len(t)
-            raise ConfigError(f"{self.name}: {lost} samples are missing inside the record ({len(gaps)} gaps, the "
-                              f"first after t = {t[gaps[0]]:.4g} s, "
-                              f"{t[gaps[0] + 1] - t[gaps[0]]:.4g} s long): the recorder did not keep up; record "
-                              "again (lockstep with controllers, or a larger recorder subscription_depth)")
+            raise ConfigError(f"{self.name}: {gap_message(t, gaps, period)}")
         if not (np.all(np.isfinite(self.strain_ue)) and np.all(np.isfinite(self.base_accel_g))):
             raise ConfigError(f"{self.name}: the strain or base acceleration holds non-finite samples")
         ends = [s.end_ns for s in self.segments if s.end_ns > 0]
@@ -170,6 +166,27 @@ class IdentificationRun:
                               "sweep steps cannot be found")
         return cls(name, data.t_s, data.strain_ue, data.base_accel_g, tuple(data.segments), rig,
                    program_from_mapping(program) if program else None, true, simulated)
+
+
+def gap_message(t_s: np.ndarray, gaps: np.ndarray, period_s: float) -> str:
+    """The one line that refuses a record with gaps in its sample stamps (``gaps``: indices before each jump).
+
+    A record is continuous data only between gaps: the fits (free decay, sweep windows, coupled sweep)
+    assume uniform sampling, so a record with a gap is refused, never joined across it. It names the
+    first missing sample's time, how many are missing there and in all, where they were lost and the fix.
+    """
+    first = int(gaps[0])
+    first_missing_s = t_s[first] + period_s
+    there = int(round((t_s[first + 1] - t_s[first]) / period_s)) - 1
+    lost = int(round((t_s[-1] - t_s[0]) / period_s)) + 1 - len(t_s)
+    if there < 1:  # (stamps off the sample grid, not a missing sample)
+        return (f"its sample stamps leave the {period_s:g} s grid after t = {t_s[first]:.6g} s (next stamp "
+                f"{t_s[first + 1]:.6g} s): not one rig's samples; record again")
+    return (f"{lost} samples are missing inside the record in {len(gaps)} gap(s), the first at t = "
+            f"{first_missing_s:.6g} s ({there} sample(s) missing there): lost between the target and the rig "
+            "bridge (its /diagnostics lost_samples) or by the recorder, and the identification never treats a gap "
+            "as continuous data; record the experiment again (through a bridge: a less loaded host or network; "
+            "on the simulator: lockstep, or a larger recorder subscription_depth)")
 
 
 def run_kind(clamped_tail: str) -> str:

@@ -165,7 +165,12 @@ def _accel_bytes(t_ns: int, z: float) -> bytes:
 
 def write_run_bag(path, run: IdentificationRun, *, rig_overrides: dict | None = None, skip_topics=(),
                   keep: np.ndarray | None = None) -> None:
-    """Write ``run`` as a rig bag; ``keep`` masks samples (to lose some), ``skip_topics`` drops whole topics."""
+    """Write ``run`` as a rig bag; ``keep`` masks samples (to lose some), ``skip_topics`` drops whole topics.
+
+    ``run`` needs ``t_s``, ``strain_ue``, ``base_accel_g``, ``segments``, ``rig`` (the description),
+    ``program``, ``simulated_rig`` and ``true_parameters`` (None: no simulator node in the metadata, as a
+    bridge's bag).
+    """
     t_ns = np.round(np.asarray(run.t_s) * 1e9).astype(np.int64)
     keep = np.ones(len(t_ns), bool) if keep is None else keep
     writer = BagWriter(path, segment_duration_s=1e9)
@@ -192,11 +197,13 @@ def write_run_bag(path, run: IdentificationRun, *, rig_overrides: dict | None = 
             if second is not None:
                 struct.pack_into("<d", template, at_second, float(second[k]))
             writer.put(topic, bytes(template), int(t_ns[k]))
-    plant = {**{f"rig.{k}": v for k, v in flatten(to_mapping(run.simulated_rig)).items()},
-             **{f"model.{k}": v for k, v in flatten(to_mapping(run.true_parameters)).items()}}
+    nodes = {}
+    if run.simulated_rig is not None:  # (a simulated run; a bridge's has no simulator node)
+        plant = {**{f"rig.{k}": v for k, v in flatten(to_mapping(run.simulated_rig)).items()},
+                 **{f"model.{k}": v for k, v in flatten(to_mapping(run.true_parameters)).items()}}
+        nodes["/plant_simulator"] = {"parameters": plant, "source": "direct"}
     description = {**to_mapping(run.rig), **(rig_overrides or {})}
-    document = experiment_metadata(wall_clock_start_ns=1_800_000_000_000_000_000,
-                                   nodes={"/plant_simulator": {"parameters": plant, "source": "direct"}},
+    document = experiment_metadata(wall_clock_start_ns=1_800_000_000_000_000_000, nodes=nodes,
                                    excitation_program=program_to_mapping(run.program), rig_description=description,
                                    packages={}, revision=None)
     writer.set_custom_data(EXPERIMENT_KEY, encode_metadata(document))

@@ -34,7 +34,6 @@ from std_srvs.srv import SetBool, Trigger
 from tail_common.cdr import AccelStampedEncoder, CdrError, JointStateEncoder, decode_stamped_joint_state, encode_clock
 from tail_common.errors import ConfigError
 from tail_common.parameters import TAILS
-from tail_common.rig_description import RigDescription
 from tail_common.ros.description import publish_rig_description
 from tail_common.ros.node_main import run_node
 from tail_common.ros.parameter_guard import guard_parameters
@@ -77,12 +76,7 @@ class RigBridgeNode(Node):
         self.settings: BridgeSettings = config_from_node(self, "", BridgeSettings)
         self.session_id = check_session_id(session_id) if session_id else new_session_id()
         c = self.calibration
-        self.description = RigDescription(
-            session_id=self.session_id, source="rig_bridge", sample_rate_hz=c.sample_rate_hz,
-            acquisition_filter=c.acquisition_filter, strain_full_scale_ue=c.strain_full_scale_ue,
-            clamped_tail=c.clamped_tail, max_base_accel_g=c.max_base_accel_g, max_pzt_voltage_v=c.max_pzt_voltage_v,
-            max_pzt_slew_v_per_s=c.max_pzt_slew_v_per_s, session_started_unix_ns=time.time_ns(),
-            calibration=c.to_json())
+        self.description = c.description(self.session_id, time.time_ns())
         self._description_pub = publish_rig_description(self, self.description)
 
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -35,6 +35,7 @@ from tail_common.config import from_mapping, load_document, param, to_mapping, v
 from tail_common.errors import ConfigError
 from tail_common.parameters import TAILS
 from tail_common.resources import package_config_path
+from tail_common.rig_description import RigDescription
 
 __all__ = ["RigCalibration", "load_calibration", "default_calibration_path"]
 
@@ -103,6 +104,15 @@ class RigCalibration:
     def pzt_v(self, dac_v: float) -> float:
         """The PZT voltage a DAC voltage drives (V)."""
         return dac_v * self.pzt_amplifier_gain
+
+    def description(self, session_id: str, started_unix_ns: int = 0) -> RigDescription:
+        """The rig description the bridge publishes (and every bag of its runs records) for this calibration."""
+        return RigDescription(
+            session_id=session_id, source="rig_bridge", sample_rate_hz=self.sample_rate_hz,
+            acquisition_filter=self.acquisition_filter, strain_full_scale_ue=self.strain_full_scale_ue,
+            clamped_tail=self.clamped_tail, max_base_accel_g=self.max_base_accel_g,
+            max_pzt_voltage_v=self.max_pzt_voltage_v, max_pzt_slew_v_per_s=self.max_pzt_slew_v_per_s,
+            session_started_unix_ns=started_unix_ns, calibration=self.to_json())
 
     def to_json(self) -> str:
         """The calibration as compact JSON (what the rig description shows)."""

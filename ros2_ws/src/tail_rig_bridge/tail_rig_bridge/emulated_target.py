@@ -66,7 +66,11 @@ class NetworkConfig:
 
 @dataclasses.dataclass(frozen=True)
 class TargetConfig:
-    """How the emulated target runs (the rig it emulates is the calibration's and the model's)."""
+    """How the emulated target runs (the rig it emulates is the calibration's and the model's).
+
+    The initial state is the emulated plant's (an identification experiment starts a sweep on its
+    response: :mod:`tail_identification.plan`); a real rig gets there by its own means (a pluck, a sweep).
+    """
 
     strain_noise_rms_v: float = param(1e-3, description="gage conditioner noise", unit="V", ge=0.0)
     accelerometer_noise_rms_g: float = param(0.002, description="base accelerometer noise", unit="g", ge=0.0)
@@ -75,6 +79,10 @@ class TargetConfig:
     watchdog_samples: int = param(1000, description="no command for this many samples: outputs to 0 V", ge=1)
     integrator_substeps: int = param(1, description="RK4 steps per sample", ge=1, le=64)
     seed: int = param(0, description="seed of the sensor noise", ge=0)
+    initial_strain_ue: tuple[float, ...] = param((0.0, 0.0), description="(right, left) strain of the emulated "
+                                                 "tails at sample 0", unit="ue")
+    initial_velocity_ue_per_s: tuple[float, ...] = param((0.0, 0.0), description="(right, left) strain rate of the "
+                                                         "emulated tails at sample 0", unit="ue/s")
     network: NetworkConfig = param(default_factory=NetworkConfig, description="the emulated network")
 
     def __post_init__(self) -> None:
@@ -124,7 +132,9 @@ def rig_config_of(calibration: RigCalibration, config: TargetConfig) -> RigConfi
     """The simulated rig's configuration for this calibration and target (noise from the target's settings)."""
     return RigConfig(
         sample_rate_hz=calibration.sample_rate_hz, integrator_substeps=config.integrator_substeps, seed=config.seed,
-        clamped_tail=calibration.clamped_tail, max_base_accel_g=calibration.max_base_accel_g,
+        clamped_tail=calibration.clamped_tail, initial_strain_ue=tuple(config.initial_strain_ue),
+        initial_velocity_ue_per_s=tuple(config.initial_velocity_ue_per_s),
+        max_base_accel_g=calibration.max_base_accel_g,
         max_pzt_voltage_v=calibration.max_pzt_voltage_v, max_pzt_slew_v_per_s=calibration.max_pzt_slew_v_per_s,
         strain_gage=dataclasses.replace(calibration.strain_gage, noise_rms_v=config.strain_noise_rms_v),
         acquisition_filter=calibration.acquisition_filter,
@@ -345,7 +355,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--exit-after-silence-s", type=float, default=60.0,
                    help="once bound, stop when the bridge has sent nothing for this long (0: never; default 60)")
     for f in dataclasses.fields(TargetConfig):
-        if f.name != "network":
+        if isinstance(f.default, tuple):  # (right, left)
+            p.add_argument(f"--{f.name.replace('_', '-')}", type=float, nargs=2, default=f.default,
+                           metavar=("RIGHT", "LEFT"), help=f"{f.metadata['description']} (default {f.default})")
+        elif f.name != "network":
             p.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default,
                            help=f"{f.metadata['description']} (default {f.default})")
     for f in dataclasses.fields(NetworkConfig):

@@ -7,17 +7,19 @@ period per :meth:`Loop.step`; the only waits are for datagrams known to be on th
 
 from __future__ import annotations
 
+import dataclasses
 import select
 import socket
 from typing import Callable
 
-from tail_common.parameters import load_plant_parameters
+from tail_common.parameters import PlantParameters, load_plant_parameters
+from tail_common.segments import encode as encode_segment
 
 from .bridge_core import BridgeCore, BridgeSample, BridgeSettings
 from .calibration import RigCalibration, load_calibration
 from .emulated_target import EmulatedTarget, TargetConfig
 
-__all__ = ["Loop"]
+__all__ = ["Loop", "record_program"]
 
 #: Longest wait for a datagram known to be on its way over loopback (a bound, not a timing assumption).
 DELIVERY_BOUND_S = 5.0
@@ -35,11 +37,13 @@ class Loop:
 
     def __init__(self, calibration: RigCalibration | None = None, target_config: TargetConfig = TargetConfig(),
                  settings: BridgeSettings = BridgeSettings(), session_id: str = "stest",
-                 answer: Callable[[BridgeSample], dict] | None = None, start_ns: int = 10**12):
+                 answer: Callable[[BridgeSample], dict] | None = None, start_ns: int = 10**12,
+                 params: PlantParameters | None = None):
         self.calibration = calibration or load_calibration()
+        self.params = params or load_plant_parameters()
         self.now_ns = start_ns
         self.target_sock, self.bridge_sock = _udp(), _udp()
-        self.target = EmulatedTarget(self.target_sock, self.calibration, load_plant_parameters(), target_config,
+        self.target = EmulatedTarget(self.target_sock, self.calibration, self.params, target_config,
                                      record_wire=True)
         self.target_config = target_config
         self.target_alive = True
@@ -110,8 +114,24 @@ class Loop:
         self.target_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.target_sock.bind(address)
         self.target_sock.setblocking(False)
-        self.target = EmulatedTarget(self.target_sock, self.calibration, load_plant_parameters(), self.target_config,
+        self.target = EmulatedTarget(self.target_sock, self.calibration, self.params, self.target_config,
                                      record_wire=True)
         self.sent = 0
         self.received = 0
         self.target_alive = True
+
+
+def record_program(loop: Loop, segments, n_samples: int) -> list[BridgeSample]:
+    """Run an excitation program's ``segments`` through ``loop`` (open loop) until ``n_samples`` are published.
+
+    What a recording through the bridge holds, on the explicit clock: the segments go to the bridge as
+    the generator would publish them (bound to the loop's session) before the target is started, the
+    outputs stay disarmed (0 V: no controller in the loop), and the published samples are returned -- with
+    holes where the emulated network lost samples. The loop steps until the target has sent
+    ``n_samples`` samples and the last of them is through the bridge.
+    """
+    for segment in segments:
+        loop.bridge.forward_segment(encode_segment(dataclasses.replace(segment, session_id=loop.bridge.session_id)))
+    while loop.target.k < n_samples - 1:
+        loop.step()
+    return [s for s in loop.published if s.k < n_samples]

@@ -17,6 +17,7 @@ from tail_common.parameters import TAILS
 from ..main_job import MainJobSpec, run_main_job
 from ..main_job_identification import print_identification
 from ..neural_comparison import print_neural_comparison
+from ..realtime_report import format_realtime
 
 __all__ = ["main"]
 
@@ -54,6 +55,8 @@ def print_summary(summary: dict, out: str) -> None:
           f"left {a['left']:.1f} ue")
     print(f"  phase relation: {summary['phase_relation']} (left - right = "
           f"{summary['phase_left_minus_right_deg']:.1f} deg)")
+    for line in format_realtime(summary["realtime"]) if summary.get("realtime") else ():
+        print(f"  {line}")
     closed = summary.get("closed_loop")
     if closed:
         c = closed["steady_amplitude_ue"]
@@ -67,6 +70,8 @@ def print_summary(summary: dict, out: str) -> None:
         print("  peak voltage: " + ", ".join(f"{t} {closed['peak_voltage_v'][t]:.1f} V" for t in TAILS))
         print("  mean power (mean |V C dV/dt|, steady state): "
               + ", ".join(f"{t} {1e3 * closed['mean_power_w'][t]:.3f} mW" for t in TAILS))
+        for line in format_realtime(closed["realtime"]) if closed.get("realtime") else ():
+            print(f"  {line}")
     if summary["fault"]:
         print(f"  fault: {summary['fault']}")
     files = "strain.csv, strain.npz, strain.png, summary.json"
@@ -93,7 +98,8 @@ def main(argv=None) -> None:
     except KeyboardInterrupt:
         raise SystemExit(130)
     (print_neural_comparison if spec.neural else print_summary)(summary, spec.output_dir)
-    raise SystemExit(1 if summary["fault"] else 0)
+    refused = "error" in (summary.get("identification") or {})  # (a bag through the bridge with a gap)
+    raise SystemExit(1 if summary["fault"] or refused else 0)
 
 
 if __name__ == "__main__":

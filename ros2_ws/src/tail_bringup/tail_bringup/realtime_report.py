@@ -1,0 +1,58 @@
+"""The rig bridge's real-time account of a run: what the main job keeps (summary.json) and prints.
+
+The account is the bridge's last ``/diagnostics`` values (:class:`tail_rig_bridge.bridge_core.BridgeCore`
+counters and :class:`tail_common.realtime.LoopAccount`), as :class:`~tail_bringup.recorded_run.RecordedRun`
+holds them, and what the recorder missed (``recorder_missing``, by :func:`~tail_bringup.recorded_run.record_run`).
+"""
+
+from __future__ import annotations
+
+__all__ = ["REALTIME_KEYS", "realtime_account", "format_realtime"]
+
+#: The bridge's real-time figures the report keeps (its ``/diagnostics`` keys: LoopAccount
+#: and the bridge's counters).
+REALTIME_KEYS = ("recorder_missing", "samples", "lost_samples", "duplicate_samples", "reordered_samples",
+                 "target_late_samples",
+                 "rt_samples", "rt_missed_samples", "rt_missed_fraction", "rt_late_right", "rt_late_left",
+                 "rt_late_answers", "rt_latency_mean_us", "rt_latency_p50_us", "rt_latency_p99_us",
+                 "rt_latency_max_us", "rt_latency_histogram_us")
+
+
+def realtime_account(bridge: dict) -> dict:
+    """The run's real-time account from the bridge's last ``/diagnostics`` values (numbers where they are)."""
+    out = {}
+    for key in REALTIME_KEYS:
+        value = bridge.get(key)
+        try:
+            out[key] = float(value) if "." in str(value) else int(value)
+        except (TypeError, ValueError):
+            out[key] = value
+    return out
+
+
+def _ms(value) -> str:
+    return f"{value / 1000.0:.2f} ms" if isinstance(value, (int, float)) else "-"
+
+
+def _n(value) -> str:
+    return str(value) if isinstance(value, (int, float)) else "-"
+
+
+def format_realtime(account: dict, controllers: bool = True) -> list[str]:
+    """The account as the console prints it: samples and losses, late commands, latency, the recorder's misses.
+
+    ``controllers`` False (an open-loop run with no controller in the loop): no command is awaited, so the
+    late-command and latency figures are left out.
+    """
+    a = account
+    lines = [f"real time (rig bridge): {_n(a.get('samples'))} samples published, {_n(a.get('lost_samples'))} lost "
+             f"between target and bridge ({_n(a.get('duplicate_samples'))} duplicates, "
+             f"{_n(a.get('reordered_samples'))} reordered dropped)"]
+    if controllers:
+        lines.append(f"late commands: right {_n(a.get('rt_late_right'))}, left {_n(a.get('rt_late_left'))} of "
+                     f"{_n(a.get('rt_samples'))} samples (the target held {_n(a.get('target_late_samples'))}); "
+                     f"latency sample off the wire -> command on the wire: p50 {_ms(a.get('rt_latency_p50_us'))}, "
+                     f"p99 {_ms(a.get('rt_latency_p99_us'))}, max {_ms(a.get('rt_latency_max_us'))}")
+    missing = a.get("recorder_missing")
+    lines.append(f"recorder missed: {missing}" if missing else "recorder missed: nothing")
+    return lines

@@ -1,0 +1,101 @@
+"""The main job through the rig bridge (``--rig emulator``): its identification part and its console account.
+
+The recordings are replaced (as in test_main_job_identification) by the plan's experiments simulated and
+stripped of what a bridge's bag lacks (the simulator's model and rig in the metadata): what is tested is
+what the job asks of the bring-up per experiment, what it makes of bridge bags, how it reports a refused
+bag and the bridge's real-time account. The recording through the bridge itself is
+test_bridge_identification's; the whole run is the main job's (README "Rig bridge").
+"""
+
+import dataclasses
+import json
+
+import pytest
+
+from tail_bringup import main_job_identification
+from tail_bringup.cli.main_job import print_summary
+from tail_bringup.main_job import MainJobSpec
+from tail_bringup.recorded_run import RecordedRun
+from tail_common.errors import ConfigError
+from tail_common.parameters import TAILS, load_plant_parameters
+from tail_identification.pipeline import identify
+from tail_identification.plan import PlanSettings, identification_plan
+from tail_identification.testing import experiment_rig, plan_runs
+from tail_rig_bridge.calibration import load_calibration
+from tail_rig_bridge.emulated_target import TargetConfig, rig_config_of
+
+BRIDGE = {"samples": "70000", "lost_samples": "0", "duplicate_samples": "0", "reordered_samples": "0",
+          "recorder_missing": "", "rt_samples": "0", "state": "done", "armed": "false"}
+
+
+def _fake(monkeypatch, identify_bags):
+    recorded = []
+
+    def record_run(graph, recording, **kwargs):
+        recorded.append(graph)
+        return RecordedRun(recording.bag_path, recording.duration_s, 0.0, None, None, False, bridge=dict(BRIDGE))
+
+    monkeypatch.setattr(main_job_identification, "record_run", record_run)
+    monkeypatch.setattr(main_job_identification, "identify_bags", identify_bags)
+    return recorded
+
+
+def test_through_the_bridge_each_experiment_runs_on_its_own_rig_and_is_reported_against_the_targets_model(
+        tmp_path, monkeypatch, capsys):
+    def identify_bags(paths, method="all", base=None):  # (bridge bags: no model, no simulator rig recorded)
+        runs = [dataclasses.replace(r, true_parameters=None, simulated_rig=None) for r in plan_runs("default")]
+        return identify(runs, method, base), runs
+
+    recorded = _fake(monkeypatch, identify_bags)
+    spec = MainJobSpec(rig="emulator", bag_dir=str(tmp_path / "bags"))
+    assert spec.processes and not spec.skip_identification
+    part = main_job_identification.run_identification(spec, tmp_path)
+    plan = identification_plan(load_plant_parameters(), PlanSettings(seed=0))
+    assert [g.rig for g in recorded] == ["emulator"] * 3
+    for graph, experiment in zip(recorded, plan):
+        calibration = load_calibration(graph.bridge["calibration_file"])
+        options = {k: v for k, v in graph.target.items() if not k.startswith("net_")}
+        assert rig_config_of(calibration, TargetConfig(**options)) == experiment_rig(experiment)
+        assert graph.controllers == {t: None for t in TAILS}
+    # The true column is the emulated target's model; the coupled sweep re-simulated on its experiment's rig.
+    assert len(part["parameters"]) == 11 and all(row["in_interval"] for row in part["parameters"])
+    assert all(row["true"] is not None for row in part["parameters"])
+    assert part["response_check"]["worst_relative_error"] < 0.05
+    assert set(part["realtime"]) == {e.name for e in plan} and part["realtime"]["coupled"]["lost_samples"] == 0
+    json.dumps(part)
+    main_job_identification.print_identification(part)
+    printed = capsys.readouterr().out
+    assert printed.count("0 lost between target and bridge") == 3 and printed.count(" yes") == 11
+
+
+def test_a_bridge_bag_with_a_gap_is_reported_in_one_line_instead_of_a_table(tmp_path, monkeypatch, capsys):
+    why = "bag x: 3 samples are missing inside the record in 1 gap(s), the first at t = 1.002 s (3 sample(s) ..."
+
+    def identify_bags(paths, method="all", base=None):
+        raise ConfigError(why)
+
+    _fake(monkeypatch, identify_bags)
+    part = main_job_identification.run_identification(MainJobSpec(rig="emulator", bag_dir=str(tmp_path / "b")),
+                                                      tmp_path)
+    assert part["error"] == why and "parameters" not in part
+    main_job_identification.print_identification(part)
+    assert f"not identified: {why}" in capsys.readouterr().out
+    with pytest.raises(ConfigError, match="3 samples are missing"):  # (lockstep: a gap is a defect, raised)
+        main_job_identification.run_identification(MainJobSpec(bag_dir=str(tmp_path / "c")), tmp_path)
+
+
+def test_the_console_summary_prints_the_bridges_realtime_account(capsys):
+    account = {"samples": 60000, "lost_samples": 12, "duplicate_samples": 0, "reordered_samples": 1,
+               "target_late_samples": 30, "rt_samples": 59988, "rt_late_right": 7, "rt_late_left": 9,
+               "rt_latency_p50_us": 800.0, "rt_latency_p99_us": 61000.0, "rt_latency_max_us": 90000.0,
+               "recorder_missing": "/right_tail/strain (59000 of 60000 messages)"}
+    summary = {"steady_amplitude_ue": {"right": 152.9, "left": 462.3}, "base_accel_amplitude_g": 3.0,
+               "excitation_frequency_hz": 18.0, "mode": "processes", "samples": 60000, "rig_time_s": 30.0,
+               "wall_time_s": 31.0, "real_time_factor": 0.97, "settled": True, "response_frequency_hz": 9.0,
+               "phase_relation": "in phase", "phase_left_minus_right_deg": 3.0, "fault": None, "realtime": account}
+    print_summary(summary, "out")
+    out = capsys.readouterr().out
+    assert "60000 samples published, 12 lost between target and bridge (0 duplicates, 1 reordered dropped)" in out
+    assert "late commands: right 7, left 9 of 59988 samples (the target held 30)" in out
+    assert "p50 0.80 ms, p99 61.00 ms, max 90.00 ms" in out
+    assert "recorder missed: /right_tail/strain (59000 of 60000 messages)" in out
