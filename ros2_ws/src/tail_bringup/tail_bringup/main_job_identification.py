@@ -46,6 +46,7 @@ from tail_common.parameters import TAILS, load_plant_parameters
 from tail_excitation.generator_settings import GeneratorSettings
 from tail_excitation.programs import write_program
 from tail_identification.pipeline import (
+    IdentificationRun,
     format_report,
     identify_bags,
     report_rows,
@@ -105,8 +106,8 @@ def run_identification(spec, out: pathlib.Path) -> dict:
     except ConfigError as err:
         if spec.rig == "sim":
             raise
-        return {"bags": [str(b) for b in bags], "error": str(err), "realtime": realtime, "run_wall_time_s": walls,
-                "wall_time_s": time.monotonic() - wall0}
+        return {"bags": [str(b) for b in bags], "error": str(err), "refused": _refusals(bags), "realtime": realtime,
+                "run_wall_time_s": walls, "wall_time_s": time.monotonic() - wall0}
     true = runs[0].true_parameters or params  # (a bridge's bag: the emulated target's model, the shipped set)
     coupled = next(r for r in runs if r.kind == "coupled")
     if coupled.simulated_rig is None:  # (a bridge's bag: re-simulate on the experiment's rig)
@@ -124,6 +125,17 @@ def run_identification(spec, out: pathlib.Path) -> dict:
             **({"realtime": realtime} if realtime else {})}
 
 
+def _refusals(bags) -> dict:
+    """Bag -> the line refusing it, for every bag that is refused on its own (not only the first)."""
+    out = {}
+    for bag in bags:
+        try:
+            IdentificationRun.from_bag(bag)
+        except ConfigError as err:
+            out[str(bag)] = str(err)
+    return out
+
+
 def print_identification(part: dict) -> None:
     """Print the identification part of the summary."""
     print(f"identification from the job's own bags ({len(part['bags'])} experiments, "
@@ -133,6 +145,9 @@ def print_identification(part: dict) -> None:
             print(f"  {name}: {line}")
     if "error" in part:
         print(f"  not identified: {part['error']}")
+        for bag, why in part.get("refused", {}).items():
+            if why != part["error"]:
+                print(f"  also refused: {why}")
         return
     for line in part["report"].splitlines():
         print(f"  {line}")

@@ -398,7 +398,9 @@ def _disarmed_at_exit(bridge: subprocess.Popen | None, node, executor, bridge_st
                                                     and bridge_status.get("armed") == "false"):
             return
         done[0] = True
-        _disarm_bridge(node, executor, bridge_status, DISARM_WAIT_S)
+        if not _disarm_bridge(node, executor, bridge_status, DISARM_WAIT_S):
+            node.get_logger().warning(f"the rig bridge did not report itself disarmed within {DISARM_WAIT_S:g} s; "
+                                      "the graph is stopped anyway (the target's own watchdog drives 0 V)")
 
     try:
         yield disarm

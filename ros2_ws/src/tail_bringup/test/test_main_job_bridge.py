@@ -78,6 +78,7 @@ def test_a_bridge_bag_with_a_gap_is_reported_in_one_line_instead_of_a_table(tmp_
     part = main_job_identification.run_identification(MainJobSpec(rig="emulator", bag_dir=str(tmp_path / "b")),
                                                       tmp_path)
     assert part["error"] == why and "parameters" not in part
+    assert set(part["refused"]) == set(part["bags"])  # (each bag is tried on its own: here none was written)
     main_job_identification.print_identification(part)
     assert f"not identified: {why}" in capsys.readouterr().out
     with pytest.raises(ConfigError, match="3 samples are missing"):  # (lockstep: a gap is a defect, raised)
