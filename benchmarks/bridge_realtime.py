@@ -62,16 +62,12 @@ def _graph(law: str, duration_s: float, program_file: pathlib.Path, rig: str, ra
 
 def write_calibration(path: pathlib.Path, rate_hz: float) -> pathlib.Path:
     """The shipped calibration at ``rate_hz`` (the target's sample clock), for the bridge and the target."""
-    import yaml
+    import dataclasses
 
-    from tail_common.config import to_mapping
+    from tail_bringup.emulated_rig import write_calibration as write
     from tail_rig_bridge.calibration import load_calibration
 
-    values = to_mapping(load_calibration())
-    values["sample_rate_hz"] = rate_hz
-    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": values}}))
-    load_calibration(str(path))  # (checked as the processes will)
-    return path
+    return write(path, dataclasses.replace(load_calibration(), sample_rate_hz=rate_hz))  # (checked by reading back)
 
 
 def _amplitudes(record, window_s: float) -> dict:
