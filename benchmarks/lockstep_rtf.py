@@ -9,7 +9,9 @@ and every run are reported, and ratios are taken within the run):
   :mod:`tail_common.cdr`) with the middleware's default settings and with the rig's
   (:mod:`tail_common.ros.transport`), and as before (message objects, default settings);
 * ``in_process``: plant, excitation generator and two pass-through controllers (``law: zero``) in
-  one executor, 2 kHz;
+  one executor, 2 kHz, spun until the run ends with the end checked on a timer among the events
+  (``InProcessGraph.spin_until(check_period_s=...)``, as the main job's recorded runs do);
+  ``in_process_per_event``: the same with the end checked after every event (the default spin);
 * ``processes``: the same four nodes, each its own installed executable, with the rig's transport
   settings; ``processes_default``: the same with the middleware's defaults (``TAIL_TRANSPORT=default``);
 * ``processes_laws``: each in its own process, cubic velocity feedback on the right tail and PPF on
@@ -23,10 +25,13 @@ and every run are reported, and ratios are taken within the run):
   percentiles and histogram, longest stall) from its final ``/diagnostics``.
 
 ``--transport-study`` instead runs only ping-pong variants (what each middleware setting does to the
-round trip). Usage (after ``scripts/setup.sh``; ``source scripts/env.sh``)::
+round trip); ``--priority-study`` only real time at 2 kHz with the controllers at the plant's SCHED_FIFO
+priority against below it (the bring-up's choice, :data:`tail_bringup.graph.CONTROLLER_PRIORITY_BELOW_PLANT`),
+in interleaved pairs. Usage (after ``scripts/setup.sh``; ``source scripts/env.sh``)::
 
     python benchmarks/lockstep_rtf.py [--rig-seconds 5] [--repeats 3] [--realtime-seconds 600] [--json out.json]
     python benchmarks/lockstep_rtf.py --transport-study [--repeats 5]
+    python benchmarks/lockstep_rtf.py --priority-study [--repeats 3] [--realtime-seconds 20]
 """
 
 from __future__ import annotations
@@ -190,15 +195,16 @@ def ping_pong(round_trips: int, domain: int, raw: bool = True, qos_depth: int = 
             pong.wait()
 
 
-def in_process(rig_seconds: float, domain: int) -> float:
-    """Lockstep steps per second with every node in one executor."""
-    from tail_bringup.graph import InProcessGraph
+def in_process(rig_seconds: float, domain: int, per_event: bool = False) -> float:
+    """Lockstep steps per second with every node in one executor (the end checked per event: the old spin)."""
+    from tail_bringup.graph import END_CHECK_PERIOD_S, InProcessGraph
     from tail_bringup.graph_spec import GraphSpec
 
     plant = {"duration_s": rig_seconds}
     generator = {"amplitude_g": 3.0, "frequency_hz": 18.0}
     with InProcessGraph(GraphSpec.from_parameters(plant, generator, PASS_THROUGH), domain_id=domain) as g:
-        if not g.spin_until(lambda: g.plant.done, timeout_s=600):
+        if not g.spin_until(lambda: g.plant.done, timeout_s=600,
+                            check_period_s=None if per_event else END_CHECK_PERIOD_S):
             raise RuntimeError("in-process run did not finish")
         return g.plant.rig.k / (g.plant._finished_wall - g.plant._started_wall)
 
@@ -285,13 +291,14 @@ def open_loop_recorded(rig_seconds: float, domain: int, rate_hz: float) -> dict:
         shutil.rmtree(work, ignore_errors=True)
 
 
-def realtime(seconds: float, domain: int, rate_hz: float, env) -> dict:
+def realtime(seconds: float, domain: int, rate_hz: float, env, controller_extra: dict | None = None) -> dict:
     """``mode:=realtime`` at ``rate_hz``, each node in its own process: the plant's real-time accounting."""
     from tail_bringup.graph_spec import GraphSpec
 
+    laws = {tail: {**law, **(controller_extra or {})} for tail, law in LAWS.items()}
     spec = GraphSpec.from_parameters({"mode": "realtime", "duration_s": seconds, "shutdown_when_done": True,
                                       "rig.sample_rate_hz": rate_hz},
-                                     {"amplitude_g": 3.0, "frequency_hz": 18.0}, LAWS)
+                                     {"amplitude_g": 3.0, "frequency_hz": 18.0}, laws)
     final = _plant_final(domain, spec, env)
     if "rt_samples" not in final:
         raise RuntimeError("the real-time run's final diagnostics were lost; rerun")
@@ -335,6 +342,30 @@ def transport_study(args) -> None:
             json.dump({"transport_study": runs, "cpu_us_per_round_trip": cpu}, f, indent=2)
 
 
+def priority_study(args) -> None:
+    """Real time at 2 kHz: controllers at the plant's SCHED_FIFO priority against below it, paired runs."""
+    from tail_bringup.graph import controller_priority
+    from tail_plant_sim.settings import PlantNodeSettings
+
+    plant_priority = PlantNodeSettings().realtime_priority
+    variants = {f"controllers at the plant's priority ({plant_priority})": {"realtime_priority": plant_priority},
+                f"controllers below it ({controller_priority(plant_priority)}, the bring-up's)": {}}
+    seconds = args.realtime_seconds or 20.0
+    late = {name: [] for name in variants}
+    with transport("rig") as env:
+        for _ in range(args.repeats):
+            for name, extra in variants.items():
+                r = realtime(seconds, args.domain, SAMPLE_RATE_HZ, env, extra)
+                late[name].append(100 * float(r["rt_missed_fraction"]))
+    print(f"real time at {SAMPLE_RATE_HZ:g} Hz, own processes, cubic + PPF, {args.repeats} interleaved pairs of "
+          f"{seconds:g} s: % of samples with a late command (median; all runs in brackets)")
+    for name, values in late.items():
+        print(f"  {name:58s} {statistics.median(values):6.2f} %  [{', '.join(f'{v:.2f}' for v in values)}]")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"priority_study": late}, f, indent=2)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--role", default="bench", choices=("bench", "pong"), help=argparse.SUPPRESS)
@@ -348,6 +379,9 @@ def main() -> None:
     p.add_argument("--round-trips", type=int, default=20000, help="ping-pong round trips per run")
     p.add_argument("--repeats", type=int, default=3, help="interleaved repetitions (median reported)")
     p.add_argument("--transport-study", action="store_true", help="only the ping-pong variants of each setting")
+    p.add_argument("--priority-study", action="store_true",
+                   help="only real time at 2 kHz, controllers at the plant's priority against below it "
+                        "(--repeats pairs of --realtime-seconds, default 20 s)")
     p.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "61")))
     p.add_argument("--json", help="also write the results here")
     args = p.parse_args()
@@ -356,11 +390,12 @@ def main() -> None:
         return
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     print(f"load at start: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
-    if args.transport_study:
-        transport_study(args)
+    if args.transport_study or args.priority_study:
+        (transport_study if args.transport_study else priority_study)(args)
         print(f"load at end: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
         return
-    keys = ("ping_pong_objects_default", "ping_pong_default", "ping_pong", "in_process", "processes_default",
+    keys = ("ping_pong_objects_default", "ping_pong_default", "ping_pong", "in_process", "in_process_per_event",
+            "processes_default",
             "processes", "processes_laws", "open_loop_500", "open_loop_2000")
     runs = {k: [] for k in keys}
     details = {"open_loop_500": [], "open_loop_2000": []}
@@ -372,6 +407,7 @@ def main() -> None:
         with transport("rig") as env:
             runs["ping_pong"].append(ping_pong(args.round_trips, args.domain)[0])
             runs["in_process"].append(in_process(args.rig_seconds, args.domain))
+            runs["in_process_per_event"].append(in_process(args.rig_seconds, args.domain, per_event=True))
             runs["processes"].append(processes(args.rig_seconds, args.domain, PASS_THROUGH, env))
             runs["processes_laws"].append(processes(args.rig_seconds, args.domain, LAWS, env))
             for rate in (500, 2000):
@@ -394,7 +430,9 @@ def main() -> None:
           f"[{_fmt_runs(runs['ping_pong_default'])}]")
     print(f"  round-trip bound, defaults, message objects (before): {med['ping_pong_objects_default']:7.0f} round "
           f"trips/s  [{_fmt_runs(runs['ping_pong_objects_default'])}]")
-    rows = (("in_process", "all in one process", bound), ("processes", "each in its own process", bound),
+    rows = (("in_process", "all in one process", bound),
+            ("in_process_per_event", "one process, end checked per event", bound),
+            ("processes", "each in its own process", bound),
             ("processes_laws", "cubic + PPF, own processes", bound),
             ("processes_default", "own processes, default transport", bound_default))
     for key, label, ref in rows:

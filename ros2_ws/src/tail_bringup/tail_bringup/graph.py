@@ -54,10 +54,10 @@ __all__ = ["InProcessGraph", "ProcessGraph", "NodeSpec", "node_specs", "ros_args
 
 #: Parameters of the plant and controllers that share a process with other nodes (InProcessGraph).
 SHARED_PROCESS = {"realtime_priority": 0, "lock_memory": False}
-#: :meth:`InProcessGraph.spin_until` checks its condition on a timer of this period among the executor's events
-#: (wall time), not once per event: one round of a Python loop per event cost the in-process lockstep graph a
-#: fifth of its speed (``benchmarks/lockstep_rtf.py``, "all in one process").
-CONDITION_CHECK_PERIOD_S = 0.001
+#: ``check_period_s`` of :meth:`InProcessGraph.spin_until` for runs that only wait for their end (wall time): the
+#: condition on a timer among the executor's events, not once per event (one round of a Python loop per event
+#: cost the in-process lockstep graph a fifth of its speed).
+END_CHECK_PERIOD_S = 0.001
 
 
 def _overrides(params: Mapping[str, Any]) -> list[Parameter]:
@@ -157,22 +157,36 @@ class InProcessGraph:
             raise fatal
 
     def spin_until(self, condition: Callable[[], bool], timeout_s: float | None = None,
-                   stop_when_done: bool = True) -> bool:
-        """Spin until ``condition()`` (or, with ``stop_when_done``, the plant is done); False on timeout."""
+                   stop_when_done: bool = True, check_period_s: float | None = None) -> bool:
+        """Spin until ``condition()`` (or, with ``stop_when_done``, the plant is done); False on timeout.
+
+        By default the condition is checked after every event: a caller that acts at a rig time (a fault
+        injected at 0.4 s) gets the graph there, however loaded the machine. With ``check_period_s`` the
+        events are served inside the executor and the condition is checked on a timer of that (wall)
+        period among them -- a fifth faster for a long run (``benchmarks/lockstep_rtf.py``, "all in one
+        process"), but the graph may run on past the condition by as long as the timer's event waits,
+        which on a loaded machine is unbounded: for runs that only wait for their end.
+        """
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
+
+        def reached() -> bool:
+            return condition() or (stop_when_done and self.plant.done)
+
+        if check_period_s is None:
+            while not reached():
+                if deadline is not None and time.monotonic() > deadline:
+                    return False
+                self.spin_once()
+            return condition()
         finished = Future()
 
         def check() -> None:
-            if (condition() or (stop_when_done and self.plant.done) or self._fatal() is not None
-                    or (deadline is not None and time.monotonic() > deadline)):
+            if reached() or self._fatal() is not None or (deadline is not None and time.monotonic() > deadline):
                 finished.set_result(None)
 
         check()
         if not finished.done():
-            # Events are served inside the executor, the condition checked by a timer among them (not
-            # one round of this Python loop per event).
-            timer = self.plant.create_timer(CONDITION_CHECK_PERIOD_S, check,
-                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+            timer = self.plant.create_timer(check_period_s, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
             try:
                 while not finished.done():  # (with no timeout this rclpy's EventsExecutor never returns)
                     self.executor.spin_until_future_complete(finished, timeout_sec=0.1)
@@ -270,8 +284,9 @@ def node_specs(spec: GraphSpec) -> list[NodeSpec]:
     """
     session = {"session_id": spec.plant.session_id} if spec.plant.session_id else {}
     plant = spec.plant.settings
-    # A real-time plant's controllers run under the same real-time scheduling (unless told otherwise).
-    realtime = ({"realtime_priority": plant.realtime_priority, "lock_memory": plant.lock_memory}
+    # A real-time plant's controllers run under real-time scheduling too (unless told otherwise), below the
+    # plant's priority: the sample clock preempts them (CONTROLLER_PRIORITY_BELOW_PLANT).
+    realtime = ({"realtime_priority": controller_priority(plant.realtime_priority), "lock_memory": plant.lock_memory}
                 if plant.mode == "realtime" else {})
     specs = [NodeSpec(f"{tail}_controller", "tail_controllers", "tail_controller", tail_namespace(tail),
                       {**realtime, **spec.controllers[tail].parameters, **session}, True)
@@ -324,6 +339,18 @@ def _bridge_specs(spec: GraphSpec, session: dict) -> list[NodeSpec]:
     out.append(NodeSpec("rig_arming", "tail_rig_bridge", "tail_arm_rig", None, {}, False))
     out.append(NodeSpec("rig_bridge", "tail_rig_bridge", "tail_rig_bridge", None, bridge, False))
     return out
+
+
+#: How far below the plant's SCHED_FIFO priority a real-time plant's controllers run. At one priority, a
+#: controller finishing its answer on the core the plant's sample clock needs holds that sample up (FIFO
+#: threads of one priority do not preempt each other); ``python benchmarks/lockstep_rtf.py --priority-study``
+#: measures both (README, Benchmark).
+CONTROLLER_PRIORITY_BELOW_PLANT = 10
+
+
+def controller_priority(plant_priority: int) -> int:
+    """SCHED_FIFO priority of a real-time plant's controllers (0 when the plant runs without one)."""
+    return max(1, plant_priority - CONTROLLER_PRIORITY_BELOW_PLANT) if plant_priority else 0
 
 
 class ProcessGraph:

@@ -70,7 +70,7 @@ from tail_common.ros.collector import SampleCollector
 from tail_common.ros.stamps import ns_from_stamp
 from tail_common.topics import BASE_ACCEL_TOPIC, PROGRESS_TOPIC, command_topic, strain_topic
 
-from .graph import InProcessGraph, ProcessGraph, executable_path, node_specs, ros_args
+from .graph import END_CHECK_PERIOD_S, InProcessGraph, ProcessGraph, executable_path, node_specs, ros_args
 from .graph_spec import ControllerSpec, GraphSpec
 
 __all__ = ["Recording", "RecordedRun", "record_run", "start_recorder_process", "wait_for_recorder"]
@@ -241,17 +241,22 @@ def _run_in_process(graph: GraphSpec, recording: Recording, *, domain_id, stop, 
         if recording.experiment is not None:
             rec.set_experiment(recording.experiment)
         stopped = False
-        while not graph.plant.done:
-            graph.spin_once()
+
+        def interrupted() -> bool:
+            nonlocal stopped
+            tick(graph.plant.rig.t_s)
+            stopped = stop is not None and stop(collector)
+            return (stopped or rec.writer.error is not None
+                    or (deadline is not None and time.monotonic() > deadline))
+
+        # A run that only waits for its end is checked on a timer among the events (faster); one with a stop
+        # condition after every event (it stops where the condition holds).
+        if graph.spin_until(interrupted, check_period_s=END_CHECK_PERIOD_S if stop is None else None) and not stopped:
             if rec.writer.error is not None:
                 raise BagError(f"the recorder cannot write {recording.bag_path} (rig time "
                                f"{graph.plant.rig.t_s:.3f} s): {rec.writer.error}; the run was stopped (free space, "
                                "then rerun)")
-            tick(graph.plant.rig.t_s)
-            if stop is not None and stop(collector):
-                stopped = True
-                break
-            if deadline is not None and time.monotonic() > deadline:
+            if not graph.plant.done:
                 raise TimeoutError(f"the run did not finish within {timeout_s:g} s of wall time")
         tick(graph.plant.rig.t_s, force=True)
         # Every sample the plant published is taken before the recorder stops: a quiet second alone is a
