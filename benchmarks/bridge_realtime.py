@@ -18,6 +18,26 @@ It reports each tail's steady amplitude at half the excitation frequency (least-
 (target: within 2 %), and the bridge's real-time account from its last ``/diagnostics`` (per tail the
 samples whose command did not reach the wire before the next sample came in, the latency percentiles).
 
+Lost samples, before and after (``--configs``; issue 11's lost samples under load): each law's emulator
+run is repeated in each configuration, in the same process, one after the other, and the lost samples and
+late commands are reported per configuration and as a ratio against the first one:
+
+* ``os_default``: bridge and emulated target as they were -- the OS's default UDP receive buffer, the
+  default time-sharing scheduler, no locked memory (``receive_buffer_bytes`` 0, ``realtime_priority`` 0,
+  ``lock_memory`` false on both);
+* ``realtime`` (the defaults): a 4 MiB receive buffer, SCHED_FIFO 50 and locked memory for the bridge and
+  the emulated target (the plant simulator's real-time defaults); the controllers under the default scheduler;
+* ``realtime_controllers``: as ``realtime``, and the controllers under SCHED_FIFO too (the plant's real-time
+  mode hands its scheduling to its controllers, :func:`tail_bringup.graph.node_specs`).
+
+Per run it also reports the kernel's count of datagrams dropped on the bridge's socket (``kernel_drops``,
+from ``/proc/net/udp``; the measurement that tells a full receive buffer from loss elsewhere) and the
+machine's UDP ``RcvbufErrors`` over the run (``/proc/net/snmp``, every socket on the machine: DDS too).
+
+    bash /work/shared/tools/with_load.sh python benchmarks/bridge_realtime.py --laws zero --duration-s 20 \
+        --configs os_default realtime realtime_controllers --skip-lockstep \
+        --out benchmarks/results/bridge_lost_samples.json
+
 Choices: the emulated target runs with its default noise (1 mV gage conditioner, 0.002 g accelerometer)
 and no emulated network impairment; the two runs' noise differs (other generators), so the comparison is
 of the steady amplitudes, not of sample values. What is deterministic is the lockstep baseline; the real-
@@ -28,6 +48,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import pathlib
 import sys
 import tempfile
@@ -38,7 +59,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 
 from tail_bringup.graph import InProcessGraph, ProcessGraph
 from tail_bringup.graph_spec import ControllerSpec, GraphSpec, PlantSpec
-from tail_bringup.main_job import parametric_resonance_program, realtime_account
+from tail_bringup.main_job import REALTIME_KEYS, parametric_resonance_program, realtime_account
 from tail_common.parameters import TAILS
 from tail_common.ros.collector import SampleCollector
 from tail_common.ros.node_main import make_executor
@@ -51,13 +72,35 @@ AMPLITUDE_G, FREQUENCY_HZ, PLUCK_UE, PLUCK_AT_S = 3.0, 18.0, 5.0, 0.5
 RESPONSE_HZ = 0.5 * FREQUENCY_HZ
 
 
+#: The OS settings of the bridge and the emulated target before issue 11's lost-samples work.
+OS_DEFAULT = {"receive_buffer_bytes": 0, "realtime_priority": 0, "lock_memory": False}
+#: Configurations of the emulator run (module docstring): (bridge and target settings, plant mode).
+CONFIGS = {"os_default": (OS_DEFAULT, "lockstep"), "realtime": ({}, "lockstep"),
+           "realtime_controllers": ({}, "realtime")}
+#: The bridge's /diagnostics values reported beside the real-time account.
+LOSS_KEYS = ("gaps", "kernel_drops", "receive_buffer_granted_bytes", "sample")
+
+
 def _graph(law: str, duration_s: float, program_file: pathlib.Path, rig: str, rate_hz: float,
-           calibration_file: pathlib.Path) -> GraphSpec:
+           calibration_file: pathlib.Path, config: str = "realtime") -> GraphSpec:
     controller = {"law": law}
+    os_settings, mode = CONFIGS[config]
     plant = {"duration_s": duration_s, "shutdown_when_done": True, "rig.seed": 0, "rig.sample_rate_hz": rate_hz}
+    if rig != "sim":
+        plant["mode"] = mode  # (with a bridge, only the controllers' scheduling follows the plant's mode)
     return GraphSpec(PlantSpec.from_parameters(plant), GeneratorSettings(program_file=str(program_file)),
                      {t: ControllerSpec(controller) for t in TAILS}, rig=rig,
-                     bridge={"calibration_file": str(calibration_file)} if rig != "sim" else {})
+                     bridge={"calibration_file": str(calibration_file), **os_settings} if rig != "sim" else {},
+                     target=dict(os_settings) if rig == "emulator" else {})
+
+
+def udp_rcvbuf_errors() -> int | None:
+    """The machine's UDP ``RcvbufErrors`` so far (``/proc/net/snmp``; every socket), None if not Linux."""
+    try:
+        lines = [line.split() for line in open("/proc/net/snmp") if line.startswith("Udp:")]
+        return int(lines[1][lines[0].index("RcvbufErrors")])
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 def write_calibration(path: pathlib.Path, rate_hz: float) -> pathlib.Path:
@@ -96,9 +139,9 @@ def run_lockstep(law: str, duration_s: float, program_file: pathlib.Path, window
 
 
 def run_emulator(law: str, duration_s: float, program_file: pathlib.Path, window_s: float, log_dir: str,
-                 rate_hz: float, calibration_file: pathlib.Path) -> dict:
+                 rate_hz: float, calibration_file: pathlib.Path, config: str = "realtime") -> dict:
     """Through the emulated target and the bridge, every node in its own process, in real time."""
-    spec = _graph(law, duration_s, program_file, "emulator", rate_hz, calibration_file).with_session()
+    spec = _graph(law, duration_s, program_file, "emulator", rate_hz, calibration_file, config).with_session()
     context = rclpy.Context()
     rclpy.init(context=context)
     collector = SampleCollector(context=context, session_id=spec.plant.session_id)
@@ -114,6 +157,7 @@ def run_emulator(law: str, duration_s: float, program_file: pathlib.Path, window
     executor = make_executor(context)
     executor.add_node(collector)
     wall0 = time.monotonic()
+    rcvbuf_errors0 = udp_rcvbuf_errors()
     try:
         with ProcessGraph(spec, log_dir=log_dir) as graph:
             code = graph.spin_until_plant_exits(executor, timeout_s=duration_s * 3 + 120, linger_s=2.0)
@@ -125,9 +169,25 @@ def run_emulator(law: str, duration_s: float, program_file: pathlib.Path, window
         executor.shutdown()
         collector.destroy_node()
         rclpy.shutdown(context=context)
-    account = {**realtime_account(bridge_status), "state": bridge_status.get("state")}
-    return {"samples": len(record.t_ns), "wall_s": time.monotonic() - wall0,
+    rcvbuf_errors1 = udp_rcvbuf_errors()
+    account = {**realtime_account({k: v for k, v in bridge_status.items() if k not in LOSS_KEYS}),
+               **realtime_account({k: bridge_status.get(k) for k in LOSS_KEYS}),
+               "state": bridge_status.get("state")}
+    account = {k: account[k] for k in (*REALTIME_KEYS, *LOSS_KEYS, "state")}
+    return {"config": config, "samples": len(record.t_ns), "wall_s": time.monotonic() - wall0,
+            "machine_udp_rcvbuf_errors": (None if rcvbuf_errors0 is None or rcvbuf_errors1 is None
+                                          else rcvbuf_errors1 - rcvbuf_errors0),
             "amplitude_ue": _amplitudes(record, window_s), "bridge": account}
+
+
+def loss_figures(run: dict) -> dict:
+    """Samples lost and commands late in one emulator run, as fractions of the run's samples."""
+    b = run["bridge"]
+    n = b["samples"] + b["lost_samples"]
+    late = [b[f"rt_late_{t}"] for t in TAILS]
+    return {"samples": n, "lost_samples": b["lost_samples"], "lost_fraction": b["lost_samples"] / n,
+            "kernel_drops": b["kernel_drops"], "gaps": b["gaps"], "late_commands": late,
+            "late_fraction": max(late) / n, "machine_udp_rcvbuf_errors": run["machine_udp_rcvbuf_errors"]}
 
 
 def main(argv=None) -> int:
@@ -137,6 +197,10 @@ def main(argv=None) -> int:
     p.add_argument("--window-s", type=float, default=4.0, help="steady window at the end (default 4)")
     p.add_argument("--rate-hz", type=float, default=2000.0, help="sample rate of the rig (default 2000)")
     p.add_argument("--laws", nargs="+", default=["zero", "cubic_velocity"], help="controller laws to compare")
+    p.add_argument("--configs", nargs="+", default=["realtime"], choices=sorted(CONFIGS),
+                   help="OS configurations of the emulator run, each run in turn; ratios against the first "
+                   "(default: realtime)")
+    p.add_argument("--skip-lockstep", action="store_true", help="no lockstep baseline (no amplitude comparison)")
     p.add_argument("--out", default="benchmarks/results/bridge_realtime.json", help="where to write the figures")
     args = p.parse_args(argv)
     if not 0 < args.window_s < args.duration_s - 1.0:
@@ -146,18 +210,31 @@ def main(argv=None) -> int:
     program_file = work / "program.yaml"
     write_program(program_file, parametric_resonance_program(AMPLITUDE_G, FREQUENCY_HZ, "right", PLUCK_UE, PLUCK_AT_S))
     calibration = write_calibration(work / "calibration.yaml", args.rate_hz)
-    results = {"duration_s": args.duration_s, "window_s": args.window_s, "rate_hz": args.rate_hz, "laws": {}}
+    results = {"duration_s": args.duration_s, "window_s": args.window_s, "rate_hz": args.rate_hz,
+               "configs": args.configs, "load_average_at_start": os.getloadavg(), "laws": {}}
     for law in args.laws:
-        lockstep = run_lockstep(law, args.duration_s, program_file, args.window_s, args.rate_hz, calibration)
-        emulator = run_emulator(law, args.duration_s, program_file, args.window_s, str(work / f"logs_{law}"),
-                                args.rate_hz, calibration)
-        diff = {t: (emulator["amplitude_ue"][t] - lockstep["amplitude_ue"][t]) / lockstep["amplitude_ue"][t]
-                for t in TAILS}
-        results["laws"][law] = {"lockstep": lockstep, "emulator": emulator, "relative_difference": diff}
-        print(f"{law}: lockstep " + ", ".join(f"{t} {lockstep['amplitude_ue'][t]:.3f} ue" for t in TAILS)
-              + "; emulator " + ", ".join(f"{t} {emulator['amplitude_ue'][t]:.3f} ue ({100 * diff[t]:+.2f} %)"
-                                          for t in TAILS)
-              + f"; bridge {emulator['bridge']}", flush=True)
+        lockstep = (None if args.skip_lockstep else
+                    run_lockstep(law, args.duration_s, program_file, args.window_s, args.rate_hz, calibration))
+        runs = {}
+        for config in args.configs:
+            emulator = run_emulator(law, args.duration_s, program_file, args.window_s,
+                                    str(work / f"logs_{law}_{config}"), args.rate_hz, calibration, config)
+            emulator["loss"] = loss_figures(emulator)
+            if lockstep is not None:
+                emulator["relative_difference"] = {
+                    t: (emulator["amplitude_ue"][t] - lockstep["amplitude_ue"][t]) / lockstep["amplitude_ue"][t]
+                    for t in TAILS}
+            runs[config] = emulator
+            print(f"{law} [{config}]: " + ", ".join(f"{t} {emulator['amplitude_ue'][t]:.3f} ue" for t in TAILS)
+                  + ("" if lockstep is None else " (lockstep " + ", ".join(
+                      f"{t} {lockstep['amplitude_ue'][t]:.3f} ue, {100 * emulator['relative_difference'][t]:+.2f} %"
+                      for t in TAILS) + ")")
+                  + f"; loss {emulator['loss']}", flush=True)
+        base = runs[args.configs[0]]["loss"]
+        ratios = {c: {key: (r["loss"][key] / base[key] if base[key] else None)
+                      for key in ("lost_fraction", "late_fraction")} for c, r in runs.items()}
+        results["laws"][law] = {"lockstep": lockstep, "emulator": runs, f"ratio_to_{args.configs[0]}": ratios}
+        print(f"{law}: against {args.configs[0]}: {ratios}", flush=True)
     out = pathlib.Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=2))

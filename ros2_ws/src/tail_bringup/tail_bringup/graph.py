@@ -33,7 +33,7 @@ from typing import Any, Callable, Mapping
 import rclpy
 from rclpy.parameter import Parameter
 
-from tail_common.access_policy import enclave_of_node
+from tail_common.access_policy import ENCLAVE_ROOT, enclave_of_node
 from tail_common.errors import ConfigError
 from tail_common.ros.collector import SampleCollector
 from tail_common.ros.node_main import freeze_startup_objects, make_executor
@@ -221,6 +221,9 @@ class NodeSpec:
     arguments: tuple = ()
     #: Not a ROS node: started with ``arguments`` only (no ``--ros-args``, no enclave).
     plain: bool = False
+    #: A tool's enclave: a tool's node name is in both the monitor's and the operator's enclave
+    #: (:data:`tail_common.access_policy.TOOL_NODES`), so the bring-up says which one it runs in.
+    tool_enclave: str | None = None
 
     @property
     def node_name(self) -> str:
@@ -228,9 +231,11 @@ class NodeSpec:
         return f"{self.namespace or ''}/{NODE_NAMES.get(self.executable, self.executable)}"
 
     @property
-    def enclave(self) -> str:
-        """The DDS-Security enclave the process runs in (:mod:`tail_common.access_policy`)."""
-        return enclave_of_node(self.node_name)
+    def enclave(self) -> str | None:
+        """The DDS-Security enclave the process runs in (:mod:`tail_common.access_policy`); None: not a ROS node."""
+        if self.plain:
+            return None
+        return self.tool_enclave or enclave_of_node(self.node_name)
 
 
 def node_specs(spec: GraphSpec) -> list[NodeSpec]:
@@ -261,6 +266,9 @@ def node_specs(spec: GraphSpec) -> list[NodeSpec]:
     return specs
 
 
+#: The enclave of the bridge's arming step (an operator's tool: it calls ``/rig/arm``).
+OPERATOR_ENCLAVE = f"{ENCLAVE_ROOT}/operator"
+
 #: The process whose exit ends a run that has an end (``shutdown_when_done``), per rig.
 END_OF_RUN = {"sim": "plant_simulator", "emulator": "rig_bridge", "udp": "rig_bridge"}
 
@@ -272,7 +280,9 @@ def _bridge_specs(spec: GraphSpec, session: dict) -> list[NodeSpec]:
     and, with a generator, says HELLO -- starts the target's run at sample 0 -- only once it holds the
     program's first segment, so that a program event at 0.5 s (the pluck) is not lost to start-up time.
     The arming step (``tail_arm_rig``) arms the bridge as soon as its target is connected and exits: the
-    outputs are 0 V until then.
+    outputs are 0 V until then. With DDS-Security the bridge runs in the plant's enclave (it serves the arm
+    and e-stop), the arming step in the operator's (it calls ``/rig/arm``); the emulated target is not a
+    ROS node and has none.
     """
     plant = spec.plant.settings
     bridge = {**spec.bridge, "duration_s": plant.duration_s, "shutdown_when_done": plant.shutdown_when_done,
@@ -291,7 +301,8 @@ def _bridge_specs(spec: GraphSpec, session: dict) -> list[NodeSpec]:
             args += [f"--{name.replace('_', '-')}", str(value)]
         out.append(NodeSpec("emulated_target", "tail_rig_bridge", "tail_emulated_target", None, {}, False,
                             arguments=tuple(args), plain=True))
-    out.append(NodeSpec("rig_arming", "tail_rig_bridge", "tail_arm_rig", None, {}, False))
+    out.append(NodeSpec("rig_arming", "tail_rig_bridge", "tail_arm_rig", None, {}, False,
+                        tool_enclave=OPERATOR_ENCLAVE))
     out.append(NodeSpec("rig_bridge", "tail_rig_bridge", "tail_rig_bridge", None, bridge, False))
     return out
 
@@ -314,10 +325,7 @@ class ProcessGraph:
         self._logs: list = []
         nodes = node_specs(spec)
         if security is not None:
-            if spec.rig != "sim":
-                raise ConfigError(f"rig {spec.rig} with DDS-Security is not supported yet (the arming step and the "
-                                  "emulated target have no enclave); run it without a keystore")
-            security.check([node.enclave for node in nodes])
+            security.check([node.enclave for node in nodes if not node.plain])
             self.env = security.environment(self.env)
         try:
             for node in nodes:

@@ -88,8 +88,6 @@ class RigLaunchArguments:
 
     def __post_init__(self) -> None:
         validate(self)
-        if self.rig != "sim" and self.keystore:
-            raise ConfigError(f"rig:={self.rig} with keystore is not supported yet; leave keystore empty")
         if self.right_law == "none" and self.left_law == "none" and self.mode == "lockstep":
             raise ConfigError("right_law and left_law are both none: a lockstep plant would run free and outpace "
                               "every subscriber; give one tail a law (zero is open loop) or use mode:=realtime")
@@ -241,7 +239,7 @@ def launch_security(args, nodes: list[NodeSpec]):
     from tail_security.bringup import Security
 
     security = Security(pathlib.Path(args.keystore))
-    security.check([node.enclave for node in nodes])
+    security.check([node.enclave for node in nodes if not node.plain])
     return security
 
 

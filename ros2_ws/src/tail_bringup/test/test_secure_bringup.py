@@ -188,6 +188,45 @@ def test_the_launch_passes_each_node_its_enclave_and_the_main_job_runs_secured_n
         Recording(keystore / "bag", 1.0, processes=False, security=Security(keystore))
 
 
+def test_a_bridge_rig_runs_the_bridge_in_the_plant_enclave_the_arming_step_in_the_operators(
+        program, keystore, tmp_path, started, plugins_present):
+    from tail_common.access_policy import ENCLAVES
+    from tail_common.topics import ARM_SERVICE
+
+    spec = GraphSpec(PlantSpec.from_parameters({"rig.seed": 1}), GeneratorSettings(program_file=str(program)),
+                     {t: ControllerSpec({"law": "zero"}) for t in TAILS}, rig="emulator")
+    with ProcessGraph(spec, env={"PATH": "/usr/bin"}, security=Security(keystore)) as processes:
+        assert set(processes.processes) == {"right_controller", "left_controller", "excitation_generator",
+                                            "emulated_target", "rig_arming", "rig_bridge"}
+    by_executable = {argv[0].rsplit("/", 1)[-1]: argv for argv, _ in started}
+    assert _enclave_of(by_executable["tail_rig_bridge"]) == "/tail_rig/plant"
+    assert _enclave_of(by_executable["tail_arm_rig"]) == "/tail_rig/operator"
+    target = by_executable["tail_emulated_target"]
+    assert "--ros-args" not in target and "--enclave" not in target  # (not a ROS node: no identity)
+    for argv, env in started:
+        assert env["ROS_SECURITY_ENABLE"] == "true" and env["ROS_SECURITY_KEYSTORE"] == str(keystore.absolute())
+    # why the arming step's enclave is named: its node name is a tool's, in the monitor's enclave too, which
+    # may not call /rig/arm; the operator's may, the plant's (the bridge's) serves it
+    assert ARM_SERVICE in ENCLAVES["/tail_rig/operator"].call and ARM_SERVICE not in ENCLAVES["/tail_rig/monitor"].call
+    assert ARM_SERVICE in ENCLAVES["/tail_rig/plant"].serve
+    # the launch: the same enclaves; the target a plain process without one
+    args = RigLaunchArguments(keystore=str(keystore), rig="emulator")
+    nodes = launch_nodes(args)
+    security = launch_security(args, nodes)
+    options = {n.executable: launch_node_options(n, security) for n in nodes}
+    assert options["tail_rig_bridge"]["ros_arguments"] == ["--enclave", "/tail_rig/plant"]
+    assert options["tail_arm_rig"]["ros_arguments"] == ["--enclave", "/tail_rig/operator"]
+    assert "ros_arguments" not in options["tail_emulated_target"] and "cmd" in options["tail_emulated_target"]
+    # a keystore without the operator's enclave: refused in one line before anything starts
+    started.clear()
+    partial = tmp_path / "no_operator"
+    shutil.copytree(keystore, partial, symlinks=True)
+    shutil.rmtree(partial / "enclaves" / "tail_rig" / "operator")
+    with pytest.raises(KeystoreError, match="has no enclave /tail_rig/operator"):
+        ProcessGraph(spec, security=Security(partial))
+    assert started == []
+
+
 def _controller(env):
     p = subprocess.run([str(installed_executable("tail_controllers", "tail_controller")), "--ros-args", "-r",
                         "__ns:=/right_tail", "--enclave", "/tail_rig/right_controller"], env=env, capture_output=True,

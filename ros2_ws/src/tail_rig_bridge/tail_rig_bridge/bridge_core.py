@@ -12,8 +12,10 @@ never makes time run backwards. Stamps are ``k x period`` (exact integer ns).
 
 **Order**: a sample is published at most once and only if it is newer than every sample published; a
 duplicate, or one that arrives after a newer one (reordered), is dropped and counted; a gap is counted as
-lost samples (``lost_samples``; the newest gap on ``/diagnostics``). The published stream therefore has
-holes where the network lost samples, never repeats or inversions.
+lost samples (``lost_samples``), and each gap -- samples missing between two published samples -- is one
+event (a warning with its range: first missing sample, count) queued in :attr:`BridgeCore.gaps` too, which
+the node publishes as one ``/diagnostics`` status per gap (so a bag holds every gap). The published stream
+therefore has holes where the network lost samples, never repeats or inversions.
 
 **Commands** are forwarded only for the newest published sample, named by its counter: a controller's
 answer to an older sample is late (counted in the latency account, never sent: the target would refuse it
@@ -87,6 +89,12 @@ class BridgeSettings:
     hello_after_segments: int = param(0, description="say HELLO (start the target's run) only once this many "
                                       "excitation segments are held, so that the program starts at sample 0; 0 = at "
                                       "once", ge=0)
+    receive_buffer_bytes: int = param(4 * 1024 * 1024, description="UDP receive buffer asked of the OS "
+                                      "(SO_RCVBUF; capped by net.core.rmem_max): samples it holds while the receiver "
+                                      "is stalled are late, not lost; 0 = the OS default", unit="bytes", ge=0)
+    realtime_priority: int = param(50, description="SCHED_FIFO priority of the bridge's threads (the receiver "
+                                   "among them); 0 = the default scheduler", ge=0, le=99)
+    lock_memory: bool = param(True, description="lock the bridge's memory (mlockall)")
 
     def __post_init__(self) -> None:
         validate(self)
@@ -138,11 +146,12 @@ class BridgeCore:
         self._segments: list = []
         self._last_hello = -1e300
         self.last_gap: tuple[int, int] | None = None
+        self.gaps: collections.deque[tuple[int, int]] = collections.deque(maxlen=1000)  # (first missing, count)
         self.done = False  # the run reached duration_s
         self.end_k = (round(settings.duration_s * 1e9 / self.period_ns) if settings.duration_s > 0 else None)
         self.counters = collections.Counter({
             "samples": 0, "lost_samples": 0, "duplicate_samples": 0, "reordered_samples": 0,
-            "target_late_samples": 0, "target_overrange_samples": 0, "target_clipped_samples": 0,
+            "gaps": 0, "target_late_samples": 0, "target_overrange_samples": 0, "target_clipped_samples": 0,
             "late_answers": 0, "future_commands": 0, "repeated_commands": 0, "commands_while_disarmed": 0,
             "commands_sent": 0, "watchdog_right": 0, "watchdog_left": 0, "target_losses": 0, "estops": 0,
             "arms": 0, "hellos": 0, "segments_sent": 0, "oversize_segments": 0,
@@ -205,8 +214,7 @@ class BridgeCore:
             return None
         self.silence.restart()
         if k > self.last_k + 1 and self.last_k >= 0:
-            self.counters["lost_samples"] += k - self.last_k - 1
-            self.last_gap = (self.last_k + 1, k - 1)
+            self._gap(self.last_k + 1, k - self.last_k - 1)
         if self.last_k >= 0:
             self.account.close(self.last_k)
         self.last_k = k
@@ -223,6 +231,14 @@ class BridgeCore:
         return BridgeSample(k, k * self.period_ns, (cal.strain_ue(v[0]), cal.strain_ue(v[1])),
                             (cal.force_ue_per_s2(v[3]), cal.force_ue_per_s2(v[4])), cal.base_accel_m_s2(v[2]),
                             d.status)
+
+    def _gap(self, first: int, count: int) -> None:
+        """Samples ``first`` .. ``first + count - 1`` never came: counted, one event, one entry of :attr:`gaps`."""
+        self.counters["lost_samples"] += count
+        self.counters["gaps"] += 1
+        self.last_gap = (first, first + count - 1)
+        self.gaps.append((first, count))
+        self._event("warn", f"lost {count} sample(s) from sample {first} (gap {first}-{first + count - 1})")
 
     def _end_of_run(self, k: int, wall_ns: int) -> None:
         """A sample past ``duration_s``: not published; the outputs ramp to 0 V and disarm (as an e-stop)."""

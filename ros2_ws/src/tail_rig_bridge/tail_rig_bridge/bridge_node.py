@@ -9,10 +9,21 @@ the target and the excitation generator's segments too.
 
 Safety services and topic (``std_srvs``, ``std_msgs``): ``/rig/arm`` (``SetBool``: true arms, false
 ramps to 0 V and disarms), ``/rig/estop`` (``Trigger``) and the topic ``/rig/estop`` (``std_msgs/Bool``,
-true = e-stop): outputs are 0 V until armed. Every event of the core is logged and on ``/diagnostics``.
+true = e-stop): outputs are 0 V until armed. Every event of the core is logged and on ``/diagnostics``;
+each gap in the samples (samples missing between two published ones) is a status of its own there
+(:data:`GAP_STATUS_NAME`, :func:`gap_status`: first missing sample and count), so that the bag holds them all.
 
 The datagrams are received on a thread of their own (blocking ``recv``; the core is guarded by a lock
 shared with the executor's callbacks), so a sample is published as soon as it came off the wire.
+
+Against lost samples on a loaded machine (a datagram the kernel drops because the socket's receive
+buffer is full while the receiver is not running; README, "Rig bridge") the socket asks for
+``receive_buffer_bytes`` (:mod:`.udp_socket`: what the OS granted is logged, a warning naming
+``net.core.rmem_max`` when less), and the process runs under SCHED_FIFO at ``realtime_priority`` with
+locked memory (``lock_memory``; :func:`tail_common.realtime_os.configure_realtime` as the plant simulator
+calls it, with its defaults), applied once the receiver thread exists so that it runs at that priority
+too. The kernel's count of datagrams dropped on the socket is on ``/diagnostics`` (``kernel_drops``).
+
 Every parameter is a fact of the rig or of the node's start: read-only after start (access policy).
 """
 
@@ -34,6 +45,7 @@ from std_srvs.srv import SetBool, Trigger
 from tail_common.cdr import AccelStampedEncoder, CdrError, JointStateEncoder, decode_stamped_joint_state, encode_clock
 from tail_common.errors import ConfigError
 from tail_common.parameters import TAILS
+from tail_common.realtime_os import configure_realtime
 from tail_common.rig_description import RigDescription
 from tail_common.ros.description import publish_rig_description
 from tail_common.ros.node_main import run_node
@@ -50,10 +62,21 @@ from tail_model.rig import new_session_id
 from . import protocol
 from .bridge_core import BridgeCore, BridgeSettings
 from .calibration import RigCalibration, load_calibration
+from .udp_socket import kernel_drops, set_receive_buffer
 
-__all__ = ["RigBridgeNode", "main", "STATUS_NAME"]
+__all__ = ["RigBridgeNode", "main", "STATUS_NAME", "GAP_STATUS_NAME", "gap_status"]
 
 STATUS_NAME = "rig_bridge: rig"
+#: The ``/diagnostics`` status of one gap in the samples (one per gap).
+GAP_STATUS_NAME = "rig_bridge: gap"
+
+
+def gap_status(first: int, count: int, period_ns: int) -> DiagnosticStatus:
+    """The ``/diagnostics`` status of one gap: samples ``first`` .. ``first + count - 1`` never came (WARN)."""
+    values = {"first_missing_sample": first, "missing_samples": count, "first_missing_t_ns": first * period_ns}
+    return DiagnosticStatus(level=DiagnosticStatus.WARN, name=GAP_STATUS_NAME, hardware_id="twin_tail_rig",
+                            message=f"lost {count} sample(s) from sample {first} (gap {first}-{first + count - 1})",
+                            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
 
 
 class RigBridgeNode(Node):
@@ -92,6 +115,9 @@ class RigBridgeNode(Node):
             raise ConfigError(f"local_port = {self.settings.local_port}: cannot bind ({err.strerror}); "
                               "choose another or 0") from None
         self.sock.settimeout(0.1)
+        self.receive_buffer_granted_bytes, (level, line) = set_receive_buffer(
+            self.sock, self.settings.receive_buffer_bytes, "rig_bridge")
+        self._log_line(level, line)
         target = (self.settings.target_host, self.settings.target_port)
         self._lock = threading.Lock()
         self._log_lock = threading.Lock()
@@ -121,9 +147,19 @@ class RigBridgeNode(Node):
         self._running = True
         self._receiver = threading.Thread(target=self._receive, name="rig_bridge_udp", daemon=True)
         self._receiver.start()
+        for level, line in configure_realtime(self.settings.realtime_priority, self.settings.lock_memory,
+                                              what="rig_bridge").lines:
+            self._log_line(level, line)
         self.get_logger().info(f"bridge to the target at {target[0]}:{target[1]} (local port "
                                f"{self.sock.getsockname()[1]}), {c.sample_rate_hz:g} Hz, session {self.session_id}; "
                                f"outputs at 0 V until {ARM_SERVICE}")
+
+    def _log_line(self, level: str, line: str) -> None:
+        """A start-up line (info or warn; one call site per severity, see :meth:`_log_events`)."""
+        if level == "info":
+            self.get_logger().info(line)
+        else:
+            self.get_logger().warn(line)
 
     # -- the target ---------------------------------------------------------------------------
     def _receive(self) -> None:
@@ -172,6 +208,8 @@ class RigBridgeNode(Node):
             with self._lock:
                 events = list(self.core.events)
                 self.core.events.clear()
+                gaps = list(self.core.gaps)
+                self.core.gaps.clear()
             logger = self.get_logger()
             for level, text in events:
                 if level == "error":
@@ -181,9 +219,14 @@ class RigBridgeNode(Node):
                 else:
                     logger.info(text)
         done = self.core.done and not self._reported_done
-        if done or any(level != "info" for level, _ in events):
+        gap_statuses = [gap_status(first, count, self.core.period_ns) for first, count in gaps]
+        # (each gap is one of the warnings: a gap alone publishes its status only, not the whole account,
+        # which would cost the receiver thread most where samples are being lost)
+        if done or sum(level != "info" for level, _ in events) > len(gaps):
             self._reported_done = self._reported_done or done
-            self._publish_diagnostics()
+            self._publish_diagnostics(gap_statuses)
+        elif gap_statuses:
+            self._publish_statuses(gap_statuses)
 
     # -- the graph ----------------------------------------------------------------------------
     def _on_command(self, tail: str, data: bytes) -> None:
@@ -231,9 +274,12 @@ class RigBridgeNode(Node):
                 self.core.estop(f"{ESTOP_TOPIC} topic")
             self._log_events()
 
-    def _publish_diagnostics(self) -> None:
+    def _publish_diagnostics(self, extra: list | None = None) -> None:
+        """The bridge's status (and ``extra`` statuses: the gaps drained with the events that triggered it)."""
+        drops = kernel_drops(self.sock)  # (reads /proc: outside the lock the receiver takes)
         with self._lock:
-            values = {**self.core.summary(), **self.counters}
+            values = {**self.core.summary(), **self.counters, "kernel_drops": "" if drops is None else drops,
+                      "receive_buffer_granted_bytes": self.receive_buffer_granted_bytes}
             error, connected, armed, done = self.core.error, self.core.connected, self.core.armed, self.core.done
             t_ns = max(self.core.last_k, 0) * self.core.period_ns
         if error:
@@ -246,7 +292,14 @@ class RigBridgeNode(Node):
             level, message = DiagnosticStatus.OK, "armed" if armed else "connected, disarmed (0 V)"
         status = DiagnosticStatus(level=level, name=STATUS_NAME, message=message, hardware_id="twin_tail_rig",
                                   values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
-        msg = DiagnosticArray(status=[status])
+        self._publish_statuses([status, *(extra or ())], t_ns)
+
+    def _publish_statuses(self, statuses: list, t_ns: int | None = None) -> None:
+        """One ``/diagnostics`` message of ``statuses``, stamped ``t_ns`` (default: the newest sample's time)."""
+        if t_ns is None:
+            with self._lock:
+                t_ns = max(self.core.last_k, 0) * self.core.period_ns
+        msg = DiagnosticArray(status=statuses)
         msg.header.stamp = stamp_from_ns(t_ns)
         try:
             self._diag_pub.publish(msg)

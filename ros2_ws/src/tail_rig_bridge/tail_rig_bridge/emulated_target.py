@@ -18,7 +18,13 @@ tails, gages and amplifiers, so that the bridge, the tests and a new user have a
 * excitation segments arrive as SEGMENT datagrams (kept in index order; a gap waits for the missing one).
 
 With ``record_wire`` it keeps every command datagram as it came off the wire (PZT volts, before the
-amplifier's clip), so that tests check what the bridge put on the wire, from the target's side.
+amplifier's clip), so that tests check what the bridge put on the wire, from the target's side; the
+command's ``--wire-record FILE`` writes it as CSV when the process ends.
+
+The process (:func:`main`) runs as a real target's loop would: under SCHED_FIFO at ``realtime_priority``
+with locked memory (``lock_memory``; :func:`tail_common.realtime_os.configure_realtime`, the plant
+simulator's defaults), its socket with a ``receive_buffer_bytes`` receive buffer (:mod:`.udp_socket`);
+what the OS granted or refused is printed, one line each.
 """
 
 from __future__ import annotations
@@ -37,11 +43,13 @@ import numpy as np
 from tail_common.config import param, validate
 from tail_common.errors import ConfigError, EscapeFault, TestbedError
 from tail_common.parameters import PlantParameters, load_plant_parameters
+from tail_common.realtime_os import configure_realtime
 from tail_common.segments import decode as decode_segment
 from tail_model.rig import RigConfig, RigSimulator
 
 from . import protocol
 from .calibration import RigCalibration, load_calibration
+from .udp_socket import set_receive_buffer
 
 __all__ = ["NetworkConfig", "TargetConfig", "DelayLine", "EmulatedTarget", "run", "main"]
 
@@ -75,6 +83,11 @@ class TargetConfig:
     watchdog_samples: int = param(1000, description="no command for this many samples: outputs to 0 V", ge=1)
     integrator_substeps: int = param(1, description="RK4 steps per sample", ge=1, le=64)
     seed: int = param(0, description="seed of the sensor noise", ge=0)
+    receive_buffer_bytes: int = param(4 * 1024 * 1024, description="UDP receive buffer asked of the OS (the "
+                                      "process); 0 = the OS default", unit="bytes", ge=0)
+    realtime_priority: int = param(50, description="SCHED_FIFO priority of the process; 0 = the default "
+                                   "scheduler", ge=0, le=99)
+    lock_memory: bool = param(True, description="lock the process's memory (mlockall)")
     network: NetworkConfig = param(default_factory=NetworkConfig, description="the emulated network")
 
     def __post_init__(self) -> None:
@@ -344,14 +357,32 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--duration-s", type=float, default=0.0, help="stop after this much rig time (0: never)")
     p.add_argument("--exit-after-silence-s", type=float, default=60.0,
                    help="once bound, stop when the bridge has sent nothing for this long (0: never; default 60)")
+    p.add_argument("--wire-record", default=None, metavar="FILE",
+                   help="write every command datagram received (sample,status,right_v,left_v) to FILE (CSV) at exit")
     for f in dataclasses.fields(TargetConfig):
         if f.name != "network":
-            p.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default,
+            kind = _bool if isinstance(f.default, bool) else type(f.default)
+            p.add_argument(f"--{f.name.replace('_', '-')}", type=kind, default=f.default,
                            help=f"{f.metadata['description']} (default {f.default})")
     for f in dataclasses.fields(NetworkConfig):
         p.add_argument(f"--net-{f.name.replace('_', '-')}", type=type(f.default), default=f.default,
                        help=f"network: {f.metadata['description']} (default {f.default})")
     return p
+
+
+def _bool(text: str) -> bool:
+    """A boolean option's value: true / false (what a bring-up writes for ``True`` / ``False``), 1 / 0."""
+    value = {"true": True, "1": True, "false": False, "0": False}.get(text.strip().lower())
+    if value is None:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a boolean (true or false)")
+    return value
+
+
+def write_wire_record(target: EmulatedTarget, path: str) -> None:
+    """The target's wire record as CSV: one line per command datagram received, as it came off the wire."""
+    with open(path, "w") as f:
+        f.write("sample,status,right_v,left_v\n")
+        f.writelines(f"{k},{status},{right!r},{left!r}\n" for k, status, right, left in target.wire)
 
 
 def main(argv=None) -> int:
@@ -370,12 +401,16 @@ def main(argv=None) -> int:
             sock.bind((args.bind, args.port))
         except OSError as err:
             raise ConfigError(f"cannot listen on {args.bind}:{args.port} ({err.strerror}); choose another --port")
-        target = EmulatedTarget(sock, calibration, params, config)
+        target = EmulatedTarget(sock, calibration, params, config, record_wire=args.wire_record is not None)
     except ConfigError as err:
         print(f"tail_emulated_target: error: {err}", file=sys.stderr)
         return 2
     print(f"tail_emulated_target: listening on {args.bind}:{sock.getsockname()[1]} at "
           f"{calibration.sample_rate_hz:g} Hz", file=sys.stderr, flush=True)
+    _, buffer_line = set_receive_buffer(sock, config.receive_buffer_bytes, "tail_emulated_target")
+    for level, line in (buffer_line, *configure_realtime(config.realtime_priority, config.lock_memory,
+                                                         what="tail_emulated_target").lines):
+        print(f"{'warning: ' if level == 'warn' else ''}{line}", file=sys.stderr, flush=True)
     try:
         why = run(target, args.duration_s, exit_after_silence_s=args.exit_after_silence_s)
         if why.startswith("nothing from the bridge"):
@@ -384,6 +419,8 @@ def main(argv=None) -> int:
         pass
     finally:
         sock.close()
+        if args.wire_record is not None:
+            write_wire_record(target, args.wire_record)
     if target.fault is not None:
         print(f"tail_emulated_target: {target.fault}", file=sys.stderr)
         return 3

@@ -106,6 +106,30 @@ def test_loss_duplicates_and_reordering_never_publish_a_sample_twice_or_out_of_o
     assert loop.target.counters["future_commands"] == 0
 
 
+def test_each_gap_is_one_event_with_its_range_and_the_gaps_are_the_networks_losses(loops):
+    from tail_rig_bridge.bridge_node import GAP_STATUS_NAME, gap_status
+
+    net = NetworkConfig(loss=0.02, seed=5)  # (loss only: every hole in the published samples is a lost datagram)
+    loop = _connected(loops(target_config=TargetConfig(network=net)))
+    loop.step(3000)
+    ks = [s.k for s in loop.published]
+    holes = [(a + 1, b - a - 1) for a, b in zip(ks, ks[1:]) if b > a + 1]
+    assert len(holes) > 20 and any(count > 1 for _, count in holes)  # (adjacent losses: one gap, count 2)
+    assert list(loop.bridge.gaps) == holes
+    c = loop.bridge.counters
+    assert c["gaps"] == len(holes) and c["lost_samples"] == sum(count for _, count in holes)
+    # independently, what the emulated network lost on the way to the bridge (a trailing loss is no gap yet)
+    assert c["lost_samples"] + (loop.target.k - ks[-1]) == loop.target._to_bridge.lost
+    events = [(level, text) for level, text in loop.bridge.events if text.startswith("lost ")]
+    assert events == [("warn", f"lost {n} sample(s) from sample {k} (gap {k}-{k + n - 1})") for k, n in holes]
+    first, count = holes[0]
+    status = gap_status(first, count, loop.calibration.sample_period_ns)
+    values = {v.key: v.value for v in status.values}
+    assert status.name == GAP_STATUS_NAME and status.level == status.WARN and events[0][1] == status.message
+    assert values == {"first_missing_sample": str(first), "missing_samples": str(count),
+                      "first_missing_t_ns": str(first * loop.calibration.sample_period_ns)}
+
+
 def test_hostile_commands_never_exceed_the_hardware_limit_or_slew_at_the_wire(loops):
     hostile = [math.nan, math.inf, -math.inf, 1e9, -1e9, 250.0, -1e30]
 
