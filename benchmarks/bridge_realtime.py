@@ -59,13 +59,14 @@ from diagnostic_msgs.msg import DiagnosticArray
 
 from tail_bringup.graph import InProcessGraph, ProcessGraph
 from tail_bringup.graph_spec import ControllerSpec, GraphSpec, PlantSpec
-from tail_bringup.main_job import REALTIME_KEYS, parametric_resonance_program, realtime_account
+from tail_bringup.main_job import parametric_resonance_program, realtime_account
 from tail_common.parameters import TAILS
 from tail_common.ros.collector import SampleCollector
 from tail_common.ros.node_main import make_executor
 from tail_common.signal_fits import harmonic_fit
 from tail_excitation.generator_settings import GeneratorSettings
 from tail_excitation.programs import write_program
+from tail_rig_bridge.bridge_node import RUN_ACCOUNT_PREFIX
 from tail_rig_bridge.bridge_node import STATUS_NAME as BRIDGE_STATUS
 
 AMPLITUDE_G, FREQUENCY_HZ, PLUCK_UE, PLUCK_AT_S = 3.0, 18.0, 5.0, 0.5
@@ -170,24 +171,48 @@ def run_emulator(law: str, duration_s: float, program_file: pathlib.Path, window
         collector.destroy_node()
         rclpy.shutdown(context=context)
     rcvbuf_errors1 = udp_rcvbuf_errors()
-    account = {**realtime_account({k: v for k, v in bridge_status.items() if k not in LOSS_KEYS}),
-               **realtime_account({k: bridge_status.get(k) for k in LOSS_KEYS}),
+    account = {**realtime_account(bridge_status), **{k: _number(bridge_status.get(k)) for k in LOSS_KEYS},
                "state": bridge_status.get("state")}
-    account = {k: account[k] for k in (*REALTIME_KEYS, *LOSS_KEYS, "state")}
+    # the bridge's own end-of-run line over its last /diagnostics seen here (this process may be starved)
+    account["end_of_run"] = run_account(pathlib.Path(log_dir) / "rig_bridge.log")
     return {"config": config, "samples": len(record.t_ns), "wall_s": time.monotonic() - wall0,
             "machine_udp_rcvbuf_errors": (None if rcvbuf_errors0 is None or rcvbuf_errors1 is None
                                           else rcvbuf_errors1 - rcvbuf_errors0),
             "amplitude_ue": _amplitudes(record, window_s), "bridge": account}
 
 
+def run_account(log_file: pathlib.Path) -> dict | None:
+    """The counts of the bridge's end-of-run log line (``run account: key=value ...``), None if absent."""
+    try:
+        lines = [line for line in log_file.read_text(errors="replace").splitlines() if RUN_ACCOUNT_PREFIX in line]
+    except OSError:
+        return None
+    if not lines:
+        return None
+    pairs = (item.split("=", 1) for item in lines[-1].split(RUN_ACCOUNT_PREFIX, 1)[1].split())
+    return {k: _number(v) for k, v in pairs}
+
+
+def _number(text):
+    """An integer /diagnostics value as a number (None when absent or empty)."""
+    try:
+        return int(text)
+    except (TypeError, ValueError):
+        return None
+
+
 def loss_figures(run: dict) -> dict:
-    """Samples lost and commands late in one emulator run, as fractions of the run's samples."""
-    b = run["bridge"]
+    """Samples lost (of the run's samples) and commands late (of the samples published) in one emulator run.
+
+    From the bridge's end-of-run line when it wrote one, else from its last /diagnostics seen.
+    """
+    b = run["bridge"]["end_of_run"] or run["bridge"]
     n = b["samples"] + b["lost_samples"]
     late = [b[f"rt_late_{t}"] for t in TAILS]
-    return {"samples": n, "lost_samples": b["lost_samples"], "lost_fraction": b["lost_samples"] / n,
+    return {"source": "end_of_run" if run["bridge"]["end_of_run"] else "diagnostics",
+            "samples": n, "lost_samples": b["lost_samples"], "lost_fraction": b["lost_samples"] / n,
             "kernel_drops": b["kernel_drops"], "gaps": b["gaps"], "late_commands": late,
-            "late_fraction": max(late) / n, "machine_udp_rcvbuf_errors": run["machine_udp_rcvbuf_errors"]}
+            "late_fraction": max(late) / b["rt_samples"] if b["rt_samples"] else None, "machine_udp_rcvbuf_errors": run["machine_udp_rcvbuf_errors"]}
 
 
 def main(argv=None) -> int:

@@ -64,9 +64,11 @@ from .bridge_core import BridgeCore, BridgeSettings
 from .calibration import RigCalibration, load_calibration
 from .udp_socket import kernel_drops, set_receive_buffer
 
-__all__ = ["RigBridgeNode", "main", "STATUS_NAME", "GAP_STATUS_NAME", "gap_status"]
+__all__ = ["RigBridgeNode", "main", "STATUS_NAME", "GAP_STATUS_NAME", "RUN_ACCOUNT_PREFIX", "gap_status"]
 
 STATUS_NAME = "rig_bridge: rig"
+#: How the bridge's end-of-run log line starts (:meth:`RigBridgeNode._run_account_line`).
+RUN_ACCOUNT_PREFIX = "run account:"
 #: The ``/diagnostics`` status of one gap in the samples (one per gap).
 GAP_STATUS_NAME = "rig_bridge: gap"
 
@@ -219,6 +221,8 @@ class RigBridgeNode(Node):
                 else:
                     logger.info(text)
         done = self.core.done and not self._reported_done
+        if done:
+            self.get_logger().info(self._run_account_line())
         gap_statuses = [gap_status(first, count, self.core.period_ns) for first, count in gaps]
         # (each gap is one of the warnings: a gap alone publishes its status only, not the whole account,
         # which would cost the receiver thread most where samples are being lost)
@@ -227,6 +231,20 @@ class RigBridgeNode(Node):
             self._publish_diagnostics(gap_statuses)
         elif gap_statuses:
             self._publish_statuses(gap_statuses)
+
+    def _run_account_line(self) -> str:
+        """One line at the end of the run: its sample and loss counts and late commands (``key=value``).
+
+        The run's account where a ``/diagnostics`` subscriber starved by the machine may have missed the
+        last status (the benchmark reads it from the bridge's log).
+        """
+        drops = kernel_drops(self.sock)
+        with self._lock:
+            values = {**self.core.counters, **self.core.account.summary()}
+        keys = ("samples", "lost_samples", "gaps", "duplicate_samples", "reordered_samples", "rt_samples",
+                *(f"rt_late_{t}" for t in self.core.account.channels), "rt_late_answers")
+        return (RUN_ACCOUNT_PREFIX + " " + " ".join(f"{k}={values[k]}" for k in keys)
+                + f" kernel_drops={'' if drops is None else drops}")
 
     # -- the graph ----------------------------------------------------------------------------
     def _on_command(self, tail: str, data: bytes) -> None:
