@@ -212,7 +212,8 @@ def loss_figures(run: dict) -> dict:
     return {"source": "end_of_run" if run["bridge"]["end_of_run"] else "diagnostics",
             "samples": n, "lost_samples": b["lost_samples"], "lost_fraction": b["lost_samples"] / n,
             "kernel_drops": b["kernel_drops"], "gaps": b["gaps"], "late_commands": late,
-            "late_fraction": max(late) / b["rt_samples"] if b["rt_samples"] else None, "machine_udp_rcvbuf_errors": run["machine_udp_rcvbuf_errors"]}
+            "late_fraction": (max(late) / b["rt_samples"]) if b["rt_samples"] else None,
+            "machine_udp_rcvbuf_errors": run["machine_udp_rcvbuf_errors"]}
 
 
 def main(argv=None) -> int:

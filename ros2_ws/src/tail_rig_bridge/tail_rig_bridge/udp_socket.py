@@ -3,10 +3,11 @@
 Why: a sample datagram the kernel cannot queue -- the socket's receive buffer is full because the
 receiving thread has not run for a while (a loaded machine, a stalled process) -- is dropped by the
 kernel, silently for the application. On Linux the default buffer (``net.core.rmem_default``, often
-208 KiB) holds a few hundred datagrams: each costs its ``truesize`` (about 1 KiB for a 52-byte sample on
-loopback), i.e. about a tenth of a second at 2 kHz. :func:`set_receive_buffer` asks for more and says
-what the OS granted; the OS caps a request at ``net.core.rmem_max`` (Linux then doubles the granted
-value for its bookkeeping: ``getsockopt`` returns twice what was set, and we report half of it).
+208 KiB, which the kernel doubles for its bookkeeping) holds a few hundred datagrams: each costs its
+``truesize`` (about 900 bytes for a 52-byte sample on loopback, as test_udp_socket's overflow shows),
+i.e. a quarter of a second at 2 kHz. :func:`set_receive_buffer` asks for more and says what the OS
+granted; the OS caps a request at ``net.core.rmem_max`` (``getsockopt`` returns twice the value set, and
+we report half of it).
 
 :func:`kernel_drops` reads the kernel's own count of datagrams dropped on this socket (the ``drops``
 column of ``/proc/net/udp``, found by the socket's inode): the measurement that tells a full receive
