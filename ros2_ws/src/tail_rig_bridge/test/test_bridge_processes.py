@@ -181,7 +181,9 @@ def test_a_killed_target_disarms_the_bridge_and_a_restarted_one_needs_an_explici
     node, executor, status = client
     arm = (SetBool, ARM_SERVICE, SetBool.Request(data=True))
     target, port = _start_target(ros_env)
-    bridge = _start_bridge(ros_env, port, "target_timeout_s:=0.5")
+    # (3 s: a target stalled by a loaded machine for a fraction of a second is not lost; the explicit-clock
+    # test bounds the detection, this one its order and its consequences)
+    bridge = _start_bridge(ros_env, port, "target_timeout_s:=3.0")
     procs = [target, bridge]
     try:
         _spin_until(executor, lambda: status.get("connected") == "true", procs)
@@ -194,7 +196,7 @@ def test_a_killed_target_disarms_the_bridge_and_a_restarted_one_needs_an_explici
         # reported and disarmed, in one status; the silence it reports is at least its configured time
         assert status["armed"] == "false" and status["target_losses"] == "1"
         assert "target lost" in status["error"] and status["message"] == status["error"]
-        assert float(re.search(r"no sample for ([0-9.]+) s", status["error"]).group(1)) >= 0.5
+        assert float(re.search(r"no sample for ([0-9.]+) s", status["error"]).group(1)) >= 3.0
         lost_after = int(re.search(r"after sample (\d+)", status["error"]).group(1))
         assert lost_after >= armed_at
         answer = _call(node, executor, *arm, [bridge])
