@@ -6,9 +6,13 @@ takes its time from explicit arguments (a wall clock in seconds for supervision,
 the latency account), so tests drive it without a clock of their own.
 
 **Time** is the target's sample counter: sample k of the graph is counter + offset, the offset fixed when
-the target connects (0 for a fresh target: the first sample is t = 0) and chosen at a reconnection so that
-the graph's time continues after the newest sample published -- a target that restarts from counter 0
-never makes time run backwards. Stamps are ``k x period`` (exact integer ns).
+the target connects (0 for a fresh target: the first sample is t = 0). At a reconnection after a loss, a
+target whose counter went on (a link that was down, a target that stalled) keeps its offset: the samples
+it sent meanwhile are a gap, counted and reported like any other -- never relabelled as the samples after
+the newest one published. A target whose counter went back (it restarted: protocol v1 has no boot id, a
+counter that does not pass the newest sample's is taken for a restart) gets the offset that continues the
+graph's time after the newest sample published -- time never runs backwards. Stamps are ``k x period``
+(exact integer ns).
 
 **Order**: a sample is published at most once and only if it is newer than every sample published; a
 duplicate, or one that arrives after a newer one (reordered), is dropped and counted; a gap is counted as
@@ -136,6 +140,7 @@ class BridgeCore:
         self.events: collections.deque[tuple[str, str]] = collections.deque(maxlen=1000)
         self.connected = False
         self.offset: int | None = None
+        self._offset_before_loss: int | None = None  # (the lost target's offset: kept if its counter went on)
         self.last_k = -1  # newest sample published
         self.armed = False
         self.estopping = False
@@ -176,7 +181,7 @@ class BridgeCore:
         silent = self.silence.elapsed(now)
         if silent >= self.settings.target_timeout_s:
             self.connected = False
-            self.offset = None
+            self._offset_before_loss, self.offset = self.offset, None
             self.counters["target_losses"] += 1
             was_armed = self.armed
             self._disarm()
@@ -198,15 +203,19 @@ class BridgeCore:
             self.counters["refused_kind_from_target"] += 1
             return None
         if not self.connected:
-            self.offset = self.last_k + 1 - d.counter
+            before = self._offset_before_loss
+            went_on = before is not None and d.counter + before > self.last_k
+            self.offset = before if went_on else self.last_k + 1 - d.counter
             self.connected = True
             self.silence.restart()
-            self._event("info", f"target connected at its sample {d.counter} (graph sample {self.last_k + 1})"
+            self._event("info", f"target connected at its sample {d.counter} (graph sample {d.counter + self.offset}"
+                        + (", its counter went on: what it sent meanwhile is lost" if went_on else "") + ")"
                         + ("; outputs stay disarmed until re-armed" if self.error else ""))
             for segment in self._segments:
                 self._forward(segment)
         k = d.counter + self.offset
         if self.end_k is not None and k >= self.end_k:
+            self.silence.restart()  # (the target is alive: after the run, not lost)
             self._end_of_run(k, wall_ns)
             return None
         if k <= self.last_k:

@@ -57,6 +57,7 @@ class Loop:
         self.bridge = BridgeCore(self.calibration, settings, session_id, send, clock=lambda: self.now_ns * 1e-9)
         self.answer = answer
         self.received = 0
+        self.link_up = True
         self.published: list[BridgeSample] = []
 
     def close(self) -> None:
@@ -79,6 +80,8 @@ class Loop:
             except BlockingIOError:
                 return
             self.received += 1
+            if not self.link_up:
+                continue  # (lost on the wire)
             sample = self.bridge.on_datagram(data, self.now_ns)
             if sample is not None:
                 self.published.append(sample)
@@ -102,6 +105,14 @@ class Loop:
         """Let the target's socket take every datagram the bridge sent (into its emulated network)."""
         self._wait(self.target_sock, lambda: self.target.datagrams_in >= self.sent,
                    lambda: self.target._receive(self.now_ns))
+
+    def cut_link(self) -> None:
+        """The network between them goes down: the target keeps sampling, nothing reaches the bridge."""
+        self.link_up = False
+
+    def restore_link(self) -> None:
+        """The network comes back: the target's next samples reach the bridge, its counter moved on."""
+        self.link_up = True
 
     def kill_target(self) -> None:
         """The target process dies: nothing is read or sent on its port any more."""

@@ -275,3 +275,32 @@ def test_an_emulator_whose_bridge_went_silent_stops_by_itself():
         assert 0.2 < (stopped_ns - loop.target.last_heard_ns) * 1e-9 < 0.2 + 0.01
     finally:
         loop.close()
+
+
+def test_a_target_back_from_a_link_outage_counting_on_leaves_a_gap_and_no_relabelled_samples(loops):
+    """Its samples keep their counter's time: the outage is a gap, not the samples after the newest published."""
+    settings = BridgeSettings(target_timeout_s=0.05)
+    loop = _connected(loops(target_config=QUIET, settings=settings))
+    loop.step(100)
+    last = loop.published[-1]
+    loop.cut_link()
+    loop.step(300)  # 150 ms: beyond the timeout, the target counting on
+    assert not loop.bridge.connected and "target lost" in loop.bridge.error
+    loop.restore_link()
+    loop.step(20)
+    assert loop.bridge.connected
+    after = [s for s in loop.published if s.k > last.k]
+    assert after and after[0].k == last.k + 301  # (the 300 samples sent while the link was down, and this one)
+    assert loop.bridge.gaps[-1] == (last.k + 1, 300) and loop.bridge.counters["lost_samples"] == 300
+    # Each sample carries its own counter's time: the target's stamp of it, the one the simulation gives.
+    assert all(s.k * loop.calibration.sample_period_ns == s.t_ns for s in after)
+    ks = [s.k for s in loop.published]
+    assert all(b > a for a, b in zip(ks, ks[1:]))
+
+
+def test_samples_after_the_end_of_the_run_keep_the_target_connected(loops):
+    settings = BridgeSettings(target_timeout_s=0.05, duration_s=0.05)
+    loop = _connected(loops(target_config=QUIET, settings=settings))
+    loop.step(400)  # 200 ms past the 50 ms run
+    assert loop.bridge.done and loop.bridge.connected
+    assert loop.bridge.counters["target_losses"] == 0 and loop.bridge.error is None
