@@ -26,8 +26,8 @@ and every run are reported, and ratios are taken within the run):
 
 ``--transport-study`` instead runs only ping-pong variants (what each middleware setting does to the
 round trip); ``--priority-study`` only real time at 2 kHz with the controllers at the plant's SCHED_FIFO
-priority against below it (the bring-up's choice, :data:`tail_bringup.graph.CONTROLLER_PRIORITY_BELOW_PLANT`),
-in interleaved pairs. Usage (after ``scripts/setup.sh``; ``source scripts/env.sh``)::
+priority (the bring-up's) against 10 below it, in interleaved pairs. Usage (after ``scripts/setup.sh``;
+``source scripts/env.sh``)::
 
     python benchmarks/lockstep_rtf.py [--rig-seconds 5] [--repeats 3] [--realtime-seconds 600] [--json out.json]
     python benchmarks/lockstep_rtf.py --transport-study [--repeats 5]
@@ -343,13 +343,12 @@ def transport_study(args) -> None:
 
 
 def priority_study(args) -> None:
-    """Real time at 2 kHz: controllers at the plant's SCHED_FIFO priority against below it, paired runs."""
-    from tail_bringup.graph import controller_priority
+    """Real time at 2 kHz: controllers at the plant's SCHED_FIFO priority against 10 below it, paired runs."""
     from tail_plant_sim.settings import PlantNodeSettings
 
     plant_priority = PlantNodeSettings().realtime_priority
-    variants = {f"controllers at the plant's priority ({plant_priority})": {"realtime_priority": plant_priority},
-                f"controllers below it ({controller_priority(plant_priority)}, the bring-up's)": {}}
+    variants = {f"controllers at the plant's priority ({plant_priority}, the bring-up's)": {},
+                f"controllers 10 below it ({plant_priority - 10})": {"realtime_priority": plant_priority - 10}}
     seconds = args.realtime_seconds or 20.0
     late = {name: [] for name in variants}
     with transport("rig") as env:
@@ -380,7 +379,7 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3, help="interleaved repetitions (median reported)")
     p.add_argument("--transport-study", action="store_true", help="only the ping-pong variants of each setting")
     p.add_argument("--priority-study", action="store_true",
-                   help="only real time at 2 kHz, controllers at the plant's priority against below it "
+                   help="only real time at 2 kHz, controllers at the plant's priority against 10 below it "
                         "(--repeats pairs of --realtime-seconds, default 20 s)")
     p.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "61")))
     p.add_argument("--json", help="also write the results here")

@@ -289,9 +289,9 @@ def node_specs(spec: GraphSpec) -> list[NodeSpec]:
     """
     session = {"session_id": spec.plant.session_id} if spec.plant.session_id else {}
     plant = spec.plant.settings
-    # A real-time plant's controllers run under real-time scheduling too (unless told otherwise), below the
-    # plant's priority: the sample clock preempts them (CONTROLLER_PRIORITY_BELOW_PLANT).
-    realtime = ({"realtime_priority": controller_priority(plant.realtime_priority), "lock_memory": plant.lock_memory}
+    # A real-time plant's controllers run under the same real-time scheduling (unless told otherwise; at a
+    # lower priority they did worse: ``benchmarks/lockstep_rtf.py --priority-study``).
+    realtime = ({"realtime_priority": plant.realtime_priority, "lock_memory": plant.lock_memory}
                 if plant.mode == "realtime" else {})
     specs = [NodeSpec(f"{tail}_controller", "tail_controllers", "tail_controller", tail_namespace(tail),
                       {**realtime, **spec.controllers[tail].parameters, **session}, True)
@@ -350,18 +350,6 @@ def _bridge_specs(spec: GraphSpec, session: dict) -> list[NodeSpec]:
                         tool_enclave=OPERATOR_ENCLAVE))
     out.append(NodeSpec("rig_bridge", "tail_rig_bridge", "tail_rig_bridge", None, bridge, False))
     return out
-
-
-#: How far below the plant's SCHED_FIFO priority a real-time plant's controllers run. At one priority, a
-#: controller finishing its answer on the core the plant's sample clock needs holds that sample up (FIFO
-#: threads of one priority do not preempt each other); ``python benchmarks/lockstep_rtf.py --priority-study``
-#: measures both (README, Benchmark).
-CONTROLLER_PRIORITY_BELOW_PLANT = 10
-
-
-def controller_priority(plant_priority: int) -> int:
-    """SCHED_FIFO priority of a real-time plant's controllers (0 when the plant runs without one)."""
-    return max(1, plant_priority - CONTROLLER_PRIORITY_BELOW_PLANT) if plant_priority else 0
 
 
 class ProcessGraph:
