@@ -12,6 +12,8 @@ import sys
 import textwrap
 import time
 
+from tail_common.testing import process_gone
+
 #: Bound on how long the orphaned processes may take to end (not a timing assumption: without the
 #: parent-death signal they would run the whole 600 s of rig time).
 GONE_BOUND_S = 60.0
@@ -30,18 +32,6 @@ TOOL = textwrap.dedent("""
 """)
 
 
-def _gone(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] == "Z"  # (reaped by init later)
-    except FileNotFoundError:
-        return True
-
-
 def test_every_process_of_a_killed_tools_graph_ends(ros_env):
     tool = subprocess.Popen([sys.executable, "-c", TOOL], env=ros_env, stdout=subprocess.PIPE, text=True,
                             start_new_session=True)
@@ -51,10 +41,10 @@ def test_every_process_of_a_killed_tools_graph_ends(ros_env):
         tool.send_signal(signal.SIGKILL)
         tool.wait(timeout=GONE_BOUND_S)
         deadline = time.monotonic() + GONE_BOUND_S
-        while not all(_gone(p) for p in pids) and time.monotonic() < deadline:
+        while not all(process_gone(p) for p in pids) and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert [p for p in pids if not _gone(p)] == [], "processes outlived the tool that started them"
+        assert [p for p in pids if not process_gone(p)] == [], "processes outlived the tool that started them"
     finally:
         for pid in pids:
-            if not _gone(pid):
+            if not process_gone(pid):
                 os.kill(pid, signal.SIGKILL)

@@ -19,7 +19,7 @@ import tempfile
 import pytest
 
 __all__ = ["configure_environment", "ros_domain", "ros_env", "installed_executable", "install_prefix",
-           "repository_root"]
+           "repository_root", "process_gone"]
 
 
 def configure_environment() -> None:
@@ -98,3 +98,16 @@ def repository_root() -> pathlib.Path:
         if (parent / "README.md").is_file() and (parent / "ros2_ws").is_dir():
             return parent
     pytest.fail(f"{here} is not inside the testbed repository")
+
+
+def process_gone(pid: int) -> bool:
+    """True once process ``pid`` has exited (a zombie left for init to reap counts as gone)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] == "Z"
+    except FileNotFoundError:
+        return True

@@ -8,6 +8,7 @@ import textwrap
 import time
 
 from tail_common.process_lifetime import PARENT_PID_ENV, child_environment
+from tail_common.testing import process_gone
 
 #: Bound on how long a signalled or exiting process may take to be gone (a bound, not a timing assumption:
 #: without the mechanism the child lives ten minutes).
@@ -35,31 +36,21 @@ STARTER = textwrap.dedent("""
 """)
 
 
-def _gone(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    # (a zombie of an exited child of init counts as gone)
-    with open(f"/proc/{pid}/stat") as f:
-        return f.read().rsplit(")", 1)[1].split()[0] == "Z"
-
-
 def test_a_child_ends_with_sigint_when_its_starter_is_killed():
     starter = subprocess.Popen([sys.executable, "-c", STARTER, CHILD], stdout=subprocess.PIPE, text=True,
                                start_new_session=True)
     child_pid = int(starter.stdout.readline())
     assert starter.stdout.readline() == "ready\n"  # (the child made its request while its starter ran)
     try:
-        assert not _gone(child_pid)
+        assert not process_gone(child_pid)
         starter.send_signal(signal.SIGKILL)  # (no cleanup of the starter runs)
         starter.wait(timeout=GONE_BOUND_S)
         deadline = time.monotonic() + GONE_BOUND_S
-        while not _gone(child_pid) and time.monotonic() < deadline:
+        while not process_gone(child_pid) and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert _gone(child_pid), "the child outlived its killed starter"
+        assert process_gone(child_pid), "the child outlived its killed starter"
     finally:
-        if not _gone(child_pid):
+        if not process_gone(child_pid):
             os.kill(child_pid, signal.SIGKILL)
 
 
