@@ -289,8 +289,8 @@ def node_specs(spec: GraphSpec) -> list[NodeSpec]:
     """
     session = {"session_id": spec.plant.session_id} if spec.plant.session_id else {}
     plant = spec.plant.settings
-    # A real-time plant's controllers run under the same real-time scheduling (unless told otherwise; at a
-    # lower priority they did worse: ``benchmarks/lockstep_rtf.py --priority-study``).
+    # A real-time plant's controllers run under the same real-time scheduling (unless told otherwise; 10 below
+    # the plant's priority measured no better here: ``benchmarks/lockstep_rtf.py --priority-study``).
     realtime = ({"realtime_priority": plant.realtime_priority, "lock_memory": plant.lock_memory}
                 if plant.mode == "realtime" else {})
     specs = [NodeSpec(f"{tail}_controller", "tail_controllers", "tail_controller", tail_namespace(tail),
