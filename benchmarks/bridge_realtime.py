@@ -25,10 +25,12 @@ late commands are reported per configuration and as a ratio against the first on
 * ``os_default``: bridge and emulated target as they were -- the OS's default UDP receive buffer, the
   default time-sharing scheduler, no locked memory (``receive_buffer_bytes`` 0, ``realtime_priority`` 0,
   ``lock_memory`` false on both);
-* ``realtime`` (the defaults): a 4 MiB receive buffer, SCHED_FIFO 50 and locked memory for the bridge and
-  the emulated target (the plant simulator's real-time defaults); the controllers under the default scheduler;
-* ``realtime_controllers``: as ``realtime``, and the controllers under SCHED_FIFO too (the plant's real-time
-  mode hands its scheduling to its controllers, :func:`tail_bringup.graph.node_specs`).
+* ``realtime``: a 4 MiB receive buffer, SCHED_FIFO 50 and locked memory for the bridge and the emulated
+  target (the plant simulator's real-time defaults); the controllers under the default scheduler
+  (``realtime_priority`` 0, no locked memory: set on them explicitly);
+* ``realtime_controllers`` (the bring-up's defaults): as ``realtime``, and the controllers under the bridge's
+  SCHED_FIFO priority with locked memory (a bridge's bring-up hands them its scheduling,
+  :func:`tail_bringup.graph.node_specs`).
 
 Per run it also reports the kernel's count of datagrams dropped on the bridge's socket (``kernel_drops``,
 from ``/proc/net/udp``; the measurement that tells a full receive buffer from loss elsewhere) and the
@@ -75,20 +77,20 @@ RESPONSE_HZ = 0.5 * FREQUENCY_HZ
 
 #: The OS settings of the bridge and the emulated target before issue 11's lost-samples work.
 OS_DEFAULT = {"receive_buffer_bytes": 0, "realtime_priority": 0, "lock_memory": False}
-#: Configurations of the emulator run (module docstring): (bridge and target settings, plant mode).
-CONFIGS = {"os_default": (OS_DEFAULT, "lockstep"), "realtime": ({}, "lockstep"),
-           "realtime_controllers": ({}, "realtime")}
+#: The controllers under the default scheduler (a bridge's bring-up runs them under its real-time scheduling).
+CONTROLLERS_OS_DEFAULT = {"realtime_priority": 0, "lock_memory": False}
+#: Configurations of the emulator run (module docstring): (bridge and target settings, controller settings).
+CONFIGS = {"os_default": (OS_DEFAULT, CONTROLLERS_OS_DEFAULT), "realtime": ({}, CONTROLLERS_OS_DEFAULT),
+           "realtime_controllers": ({}, {})}
 #: The bridge's /diagnostics values reported beside the real-time account.
 LOSS_KEYS = ("gaps", "kernel_drops", "receive_buffer_granted_bytes", "sample")
 
 
 def _graph(law: str, duration_s: float, program_file: pathlib.Path, rig: str, rate_hz: float,
            calibration_file: pathlib.Path, config: str = "realtime") -> GraphSpec:
-    controller = {"law": law}
-    os_settings, mode = CONFIGS[config]
+    os_settings, controller_os = CONFIGS[config]
+    controller = {"law": law, **(controller_os if rig != "sim" else {})}
     plant = {"duration_s": duration_s, "shutdown_when_done": True, "rig.seed": 0, "rig.sample_rate_hz": rate_hz}
-    if rig != "sim":
-        plant["mode"] = mode  # (with a bridge, only the controllers' scheduling follows the plant's mode)
     return GraphSpec(PlantSpec.from_parameters(plant), GeneratorSettings(program_file=str(program_file)),
                      {t: ControllerSpec(controller) for t in TAILS}, rig=rig,
                      bridge={"calibration_file": str(calibration_file), **os_settings} if rig != "sim" else {},
@@ -219,9 +221,9 @@ def main(argv=None) -> int:
     p.add_argument("--window-s", type=float, default=4.0, help="steady window at the end (default 4)")
     p.add_argument("--rate-hz", type=float, default=2000.0, help="sample rate of the rig (default 2000)")
     p.add_argument("--laws", nargs="+", default=["zero", "cubic_velocity"], help="controller laws to compare")
-    p.add_argument("--configs", nargs="+", default=["realtime"], choices=sorted(CONFIGS),
+    p.add_argument("--configs", nargs="+", default=["realtime_controllers"], choices=sorted(CONFIGS),
                    help="OS configurations of the emulator run, each run in turn; ratios against the first "
-                   "(default: realtime)")
+                   "(default: realtime_controllers, the bring-up's)")
     p.add_argument("--skip-lockstep", action="store_true", help="no lockstep baseline (no amplitude comparison)")
     p.add_argument("--out", default="benchmarks/results/bridge_realtime.json", help="where to write the figures")
     args = p.parse_args(argv)

@@ -45,6 +45,7 @@ from tail_common.topics import tail_namespace
 from tail_controllers.controller_node import TailControllerNode
 from tail_excitation.generator_node import ExcitationGeneratorNode
 from tail_plant_sim.plant_node import PlantSimulatorNode
+from tail_rig_bridge.bridge_core import BridgeSettings
 
 from .graph_spec import GraphSpec
 
@@ -281,6 +282,10 @@ class NodeSpec:
         return self.tool_enclave or enclave_of_node(self.node_name)
 
 
+#: The bridge's own settings among a graph's ``bridge`` parameters (the others: its node's, e.g. the calibration).
+_BRIDGE_FIELDS = frozenset(f.name for f in dataclasses.fields(BridgeSettings))
+
+
 def node_specs(spec: GraphSpec) -> list[NodeSpec]:
     """The graph's processes in start order (controllers and generator first, the plant -- the clock -- last).
 
@@ -290,9 +295,17 @@ def node_specs(spec: GraphSpec) -> list[NodeSpec]:
     session = {"session_id": spec.plant.session_id} if spec.plant.session_id else {}
     plant = spec.plant.settings
     # A real-time plant's controllers run under the same real-time scheduling (unless told otherwise; 10 below
-    # the plant's priority measured no better here: ``benchmarks/lockstep_rtf.py --priority-study``).
-    realtime = ({"realtime_priority": plant.realtime_priority, "lock_memory": plant.lock_memory}
-                if plant.mode == "realtime" else {})
+    # the plant's priority measured no better here: ``benchmarks/lockstep_rtf.py --priority-study``). A rig
+    # bridge is always real time: its controllers run under the bridge's scheduling (at 1 kHz through the
+    # emulated target, 0.8 % of samples late against 3.9-15 % under the default scheduler:
+    # ``benchmarks/bridge_realtime.py --configs realtime_controllers realtime``).
+    if spec.rig != "sim":
+        bridge = BridgeSettings(**{k: v for k, v in spec.bridge.items() if k in _BRIDGE_FIELDS})
+        realtime = {"realtime_priority": bridge.realtime_priority, "lock_memory": bridge.lock_memory}
+    elif plant.mode == "realtime":
+        realtime = {"realtime_priority": plant.realtime_priority, "lock_memory": plant.lock_memory}
+    else:
+        realtime = {}
     specs = [NodeSpec(f"{tail}_controller", "tail_controllers", "tail_controller", tail_namespace(tail),
                       {**realtime, **spec.controllers[tail].parameters, **session}, True)
              for tail in spec.present_tails]
@@ -320,9 +333,10 @@ END_OF_RUN = {"sim": "plant_simulator", "emulator": "rig_bridge", "udp": "rig_br
 def _bridge_specs(spec: GraphSpec, session: dict) -> list[NodeSpec]:
     """The emulated target (``rig = "emulator"``), the arming step and the bridge, in that order.
 
-    The bridge takes the plant's run settings (``duration_s``, ``shutdown_when_done``, ``wait_for_controllers``)
-    and, with a generator, says HELLO -- starts the target's run at sample 0 -- only once it holds the
-    program's first segment, so that a program event at 0.5 s (the pluck) is not lost to start-up time.
+    The bridge takes the plant's run settings (``duration_s``, ``shutdown_when_done``, ``wait_for_controllers``,
+    and its start-up wait: ``min_strain_subscribers``, ``startup_timeout_s``) and, with a generator, says
+    HELLO -- starts the target's run at sample 0 -- only once it holds the program's first segment, so that
+    a program event at 0.5 s (the pluck) is not lost to start-up time.
     The arming step (``tail_arm_rig``) arms the bridge as soon as its target is connected and exits: the
     outputs are 0 V until then. With DDS-Security the bridge runs in the plant's enclave (it serves the arm
     and e-stop), the arming step in the operator's (it calls ``/rig/arm``); the emulated target is not a
@@ -331,6 +345,7 @@ def _bridge_specs(spec: GraphSpec, session: dict) -> list[NodeSpec]:
     plant = spec.plant.settings
     bridge = {**spec.bridge, "duration_s": plant.duration_s, "shutdown_when_done": plant.shutdown_when_done,
               "wait_for_controllers": plant.wait_for_controllers,
+              "min_strain_subscribers": plant.min_strain_subscribers, "startup_timeout_s": plant.startup_timeout_s,
               "hello_after_segments": 1 if spec.generator is not None else 0, **session}
     out = []
     if spec.rig == "emulator":

@@ -56,12 +56,14 @@ from tail_controllers.power import instantaneous_power_w
 from tail_controllers.settings import NEURAL_REFERENCES, CubicVelocitySettings, PowerSettings
 from tail_excitation.generator_settings import GeneratorSettings
 from tail_excitation.programs import ExcitationProgram, PluckEvent, SineStep, write_program
+from tail_model.rig import RigConfig
 
+from .emulated_rig import through_emulator
 from .graph_spec import ControllerSpec, GraphSpec, PlantSpec
 from .main_job_identification import run_identification
 from .run_output import watched_run
 from .neural_comparison import run_neural_comparison
-from .realtime_report import realtime_account
+from .realtime_report import closed_loop_verdict, realtime_account
 from .recorded_run import Recording, record_run
 
 __all__ = ["MainJobSpec", "run_main_job", "parametric_resonance_program"]
@@ -107,6 +109,10 @@ class MainJobSpec:
     domain_id: int = param(-1, description="ROS domain id; -1 = the environment's ROS_DOMAIN_ID", ge=-1, le=232)
     keystore: str = param("", description="DDS-Security keystore (tail_keystore create DIR): every node in its own "
                           "process and its enclave, Enforce mode (implies processes); empty = security off")
+    sample_rate_hz: float = param(RigConfig().sample_rate_hz, description="the rig's sample rate of the open- and "
+                                  "closed-loop runs (the controllers' too; the dissertation's rig: 2 kHz, section "
+                                  "5.5); through the bridge also the emulated target's sample clock",
+                                  unit="Hz", ge=100.0, le=20000.0)
     rig: str = param("sim", description="sim: the lockstep plant simulator; emulator: the rig bridge and the emulated "
                      "target in real time (implies processes; the identification experiments too)",
                      choices=("sim", "emulator"))
@@ -114,8 +120,9 @@ class MainJobSpec:
     def __post_init__(self) -> None:
         validate(self)
         if self.rig != "sim":
-            if self.keystore or self.neural:
-                raise ConfigError(f"--rig {self.rig} runs neither with --keystore nor --neural yet; use --rig sim")
+            if self.neural:
+                raise ConfigError(f"--rig {self.rig} does not run --neural yet (the neurocontroller comparison runs "
+                                  "on the lockstep simulator); use --rig sim")
             object.__setattr__(self, "processes", True)  # (the bridge and its target are processes)
         if self.keystore:
             object.__setattr__(self, "processes", True)  # (an in-process graph is one participant, one identity)
@@ -168,6 +175,8 @@ def run_main_job(spec: MainJobSpec) -> dict:
         summary["closed_loop"]["bag"] = str(closed_bag)
         if closed_bridge is not None:
             summary["closed_loop"]["realtime"] = realtime_account(closed_bridge)
+            summary["closed_loop"]["realtime_invalid"] = closed_loop_verdict(summary["closed_loop"]["realtime"],
+                                                                             spec.sample_rate_hz)
         summary["fault"] = summary["fault"] or closed_fault
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
     if not spec.skip_identification and not summary["fault"]:
@@ -183,8 +192,10 @@ def _run_graph(spec: MainJobSpec, out: pathlib.Path, program_file: pathlib.Path,
     Returns (record read back from the bag, fault or None, wall s, bag path, the bridge's last diagnostics
     values or None).
     """
-    graph = GraphSpec(PlantSpec.from_parameters({"rig.seed": spec.seed}),
-                      GeneratorSettings(program_file=str(program_file)), {t: controller for t in TAILS}, rig=spec.rig)
+    graph = GraphSpec(PlantSpec.from_parameters({"rig.seed": spec.seed, "rig.sample_rate_hz": spec.sample_rate_hz}),
+                      GeneratorSettings(program_file=str(program_file)), {t: controller for t in TAILS})
+    if spec.rig == "emulator":  # (the run's rig facts -- rate, seed -- to the bridge's calibration and the target)
+        graph = through_emulator(graph, out / log_folder)
 
     live = SettledEnd(response_hz, spec.min_duration_s)
 
@@ -269,6 +280,7 @@ def _report(spec, out: pathlib.Path, record, response_hz: float, wall_s: float, 
         "settled": settled_flag,
         "rig_time_s": float(t[-1]),
         "samples": int(len(t)),
+        "sample_rate_hz": spec.sample_rate_hz,
         "wall_time_s": wall_s,
         "real_time_factor": float(t[-1] / wall_s),
         "steady_amplitude_ue": {tail: f.amplitude for tail, f in fits.items()},

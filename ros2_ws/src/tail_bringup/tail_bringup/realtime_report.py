@@ -7,7 +7,15 @@ holds them, and what the recorder missed (``recorder_missing``, by :func:`~tail_
 
 from __future__ import annotations
 
-__all__ = ["REALTIME_KEYS", "realtime_account", "format_realtime"]
+__all__ = ["REALTIME_KEYS", "MAX_LATE_FRACTION", "realtime_account", "format_realtime", "late_fraction",
+           "closed_loop_verdict"]
+
+#: Largest fraction of samples with a late command for which a closed-loop run through the bridge stands as
+#: the control law's result. Measured (README, "Rig bridge", acceptance check 1): at 1 kHz, 1 % late, the
+#: cubic feedback's steady amplitudes equal the lockstep ones within 0.01 %; at 2 kHz on a 2-core machine,
+#: 94 % late, the feedback is lost (a late command is never applied: the target holds the previous one).
+#: Between the two the effect is not measured; 5 % is the bound we stand behind.
+MAX_LATE_FRACTION = 0.05
 
 #: The bridge's real-time figures the report keeps (its ``/diagnostics`` keys: LoopAccount
 #: and the bridge's counters).
@@ -56,3 +64,23 @@ def format_realtime(account: dict, controllers: bool = True) -> list[str]:
     missing = a.get("recorder_missing")
     lines.append(f"recorder missed: {missing}" if missing else "recorder missed: nothing")
     return lines
+
+
+def late_fraction(account: dict) -> float | None:
+    """Fraction of the accounted samples with a late command (None when nothing was accounted)."""
+    missed, samples = account.get("rt_missed_samples"), account.get("rt_samples")
+    if not isinstance(missed, (int, float)) or not isinstance(samples, (int, float)) or samples <= 0:
+        return None
+    return missed / samples
+
+
+def closed_loop_verdict(account: dict, sample_rate_hz: float) -> str | None:
+    """None when a closed-loop run through the bridge kept up; else one line saying why it is not a result."""
+    fraction = late_fraction(account)
+    if fraction is None:
+        return "no real-time account from the rig bridge: whether the commands were in time is unknown"
+    if fraction <= MAX_LATE_FRACTION:
+        return None
+    return (f"not a closed-loop result: {100 * fraction:.1f} % of the samples had a late command (more than "
+            f"{100 * MAX_LATE_FRACTION:g} %), so the controllers did not keep up with the rig's {sample_rate_hz:g} Hz "
+            "and the target held stale voltages; run at a lower rate (--sample-rate-hz 1000) or on a faster machine")

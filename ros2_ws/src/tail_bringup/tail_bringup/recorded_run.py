@@ -70,13 +70,26 @@ from tail_common.ros.collector import SampleCollector
 from tail_common.ros.stamps import ns_from_stamp
 from tail_common.topics import BASE_ACCEL_TOPIC, PROGRESS_TOPIC, command_topic, strain_topic
 
-from .graph import END_CHECK_PERIOD_S, InProcessGraph, ProcessGraph, executable_path, node_specs, ros_args
+from .graph import (END_CHECK_PERIOD_S, OPERATOR_ENCLAVE, InProcessGraph, ProcessGraph, executable_path, node_specs,
+                    ros_args)
 from .graph_spec import ControllerSpec, GraphSpec
 
 __all__ = ["Recording", "RecordedRun", "record_run", "start_recorder_process", "wait_for_recorder"]
 
 #: The enclave of this process's monitor (and collector) in a secured run.
 MONITOR_ENCLAVE = f"{ENCLAVE_ROOT}/monitor"
+
+
+def monitor_enclave(graph: GraphSpec) -> str:
+    """The enclave of a secured run's monitor: read-only, or the operator's when the run drives a rig bridge.
+
+    Through a bridge the monitor disarms the outputs when the run stops early (``/rig/arm`` false,
+    :func:`_disarmed_at_exit`), which only the operator's enclave may call (the access policy); on the
+    simulator it only watches.
+    """
+    return MONITOR_ENCLAVE if graph.rig == "sim" else OPERATOR_ENCLAVE
+
+
 #: A recorder that has not seen a message for this long (wall s) after the plant finished has everything.
 QUIET_S = 0.3
 #: Wall time (s) the recorder may take, after the run, to hold every node's parameters and every sample.
@@ -288,7 +301,7 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
         env["ROS_DOMAIN_ID"] = str(domain_id)
     security = recording.security
     if security is not None:
-        security.check([MONITOR_ENCLAVE, enclave_of_node("/bag_recorder")])  # (ProcessGraph checks its nodes')
+        security.check([monitor_enclave(graph), enclave_of_node("/bag_recorder")])  # (ProcessGraph: its nodes')
         env = security.environment(env)
     collect, timeout_s, log_dir = recording.collect, recording.timeout_s, recording.log_dir
     bag_path = recording.bag_path
@@ -303,7 +316,7 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
     context = rclpy.Context()
     with _environment(env if security is not None else None):  # (rcl reads ROS_SECURITY_* of this process)
         rclpy.init(context=context, domain_id=domain_id,
-                   args=None if security is None else ["--ros-args", *security.ros_arguments(MONITOR_ENCLAVE)])
+                   args=None if security is None else ["--ros-args", *security.ros_arguments(monitor_enclave(graph))])
     monitor = SampleCollector(context=context) if collect else Node("experiment_monitor", context=context)
     rig_time = [0.0]
     monitor.create_subscription(ClockMsg, "/clock", lambda m: rig_time.__setitem__(0, ns_from_stamp(m.clock) * 1e-9),
@@ -334,7 +347,8 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
     try:
         wait_for_recorder(monitor, executor, recorder, 30.0)
         with ProcessGraph(graph, env=env, log_dir=str(log_dir) if log_dir else None, security=security) as processes, \
-                _disarmed_at_exit(processes.processes.get("rig_bridge"), monitor, executor, bridge_status) as disarm:
+                _disarmed_at_exit(processes.processes.get("rig_bridge"), monitor, executor, bridge_status,
+                                  arming=processes.processes.get("rig_arming")) as disarm:
             end_of_run = processes.end_of_run
             plant_proc = processes.processes[end_of_run]
             while not plant_end and plant_proc.poll() is None:
@@ -385,11 +399,19 @@ def _run_processes(graph: GraphSpec, recording: Recording, *, domain_id, stop, t
 DISARM_WAIT_S = 10.0
 
 
+#: Wall time (s) the arming step gets to exit on SIGINT before it is killed (a disarm waits for its end).
+ARMING_STOP_S = 5.0
+
+
 @contextlib.contextmanager
-def _disarmed_at_exit(bridge: subprocess.Popen | None, node, executor, bridge_status: Mapping[str, str]):
+def _disarmed_at_exit(bridge: subprocess.Popen | None, node, executor, bridge_status: Mapping[str, str],
+                      arming: subprocess.Popen | None = None):
     """Yields ``disarm()``; on leaving the block (an early stop, an error, Ctrl-C) the bridge is disarmed first.
 
-    ``bridge`` is the rig bridge's process (None: no bridge, nothing to do).
+    ``bridge`` is the rig bridge's process (None: no bridge, nothing to do); ``arming`` the arming step's
+    (``tail_arm_rig``), which ``disarm()`` ends first when it is still running -- a run stopped before
+    the bridge accepted its request would otherwise be armed after the disarm (SIGINT, then SIGKILL after
+    :data:`ARMING_STOP_S`; a request it sent just before has reached the bridge or is lost with it).
 
     A run through the rig bridge that ends before the bridge's own end (``stop``, an exception, a
     KeyboardInterrupt) would otherwise leave the outputs armed until its process is stopped (then only
@@ -400,8 +422,11 @@ def _disarmed_at_exit(bridge: subprocess.Popen | None, node, executor, bridge_st
     done = [bridge is None]
 
     def disarm() -> None:
-        if done[0] or bridge.poll() is not None or (bridge_status.get("state") == "done"
-                                                    and bridge_status.get("armed") == "false"):
+        if done[0]:
+            return
+        _stop_arming(arming)
+        ended = bridge_status.get("state") == "done" and bridge_status.get("armed") == "false"
+        if bridge.poll() is not None or ended:
             return
         done[0] = True
         if not _disarm_bridge(node, executor, bridge_status, DISARM_WAIT_S):
@@ -412,6 +437,18 @@ def _disarmed_at_exit(bridge: subprocess.Popen | None, node, executor, bridge_st
         yield disarm
     finally:
         disarm()
+
+
+def _stop_arming(arming: subprocess.Popen | None) -> None:
+    """End the arming step if it still runs (it must not arm after a disarm): SIGINT, then SIGKILL."""
+    if arming is None or arming.poll() is not None:
+        return
+    arming.send_signal(signal.SIGINT)
+    try:
+        arming.wait(timeout=ARMING_STOP_S)
+    except subprocess.TimeoutExpired:
+        arming.kill()
+        arming.wait()
 
 
 def _disarm_bridge(node, executor, bridge_status: Mapping[str, str], timeout_s: float) -> bool:

@@ -100,3 +100,56 @@ def test_the_console_summary_prints_the_bridges_realtime_account(capsys):
     assert "late commands: right 7, left 9 of 59988 samples (the target held 30)" in out
     assert "p50 0.80 ms, p99 61.00 ms, max 90.00 ms" in out
     assert "recorder missed: /right_tail/strain (59000 of 60000 messages)" in out
+
+
+@pytest.mark.parametrize("rig", ["sim", "emulator"])
+def test_the_main_jobs_sample_rate_reaches_the_plant_or_the_bridges_calibration_and_the_target(
+        tmp_path, monkeypatch, rig):
+    from tail_bringup import main_job
+
+    graphs = []
+
+    def record_run(graph, recording, **kwargs):
+        graphs.append(graph)
+        raise KeyboardInterrupt  # (what is checked is the graph the run was given)
+
+    monkeypatch.setattr(main_job, "record_run", record_run)
+    spec = MainJobSpec(rig=rig, sample_rate_hz=1000.0, output_dir=str(tmp_path / "out"), bag_dir=str(tmp_path / "b"))
+    with pytest.raises(KeyboardInterrupt):
+        main_job.run_main_job(spec)
+    (graph,) = graphs
+    assert graph.rig == rig and graph.plant.rig.sample_rate_hz == 1000.0
+    if rig == "emulator":  # (the bridge and the target read the derived calibration: the target's clock)
+        assert load_calibration(graph.bridge["calibration_file"]).sample_rate_hz == 1000.0
+    assert MainJobSpec().sample_rate_hz == 2000.0  # (the dissertation's rig, section 5.5)
+    with pytest.raises(ConfigError, match="sample_rate_hz"):
+        MainJobSpec(sample_rate_hz=50.0)
+
+
+def test_a_closed_loop_that_did_not_keep_up_is_marked_not_valid_printed_and_exits_3(tmp_path, monkeypatch, capsys):
+    from tail_bringup.cli import main_job as command
+    from tail_bringup.realtime_report import MAX_LATE_FRACTION, closed_loop_verdict
+
+    kept_up = {"rt_samples": 30000, "rt_missed_samples": 299}  # (the 1 kHz cubic run: 1.0 %)
+    behind = {"rt_samples": 54167, "rt_missed_samples": 50956}  # (the 2 kHz cubic run: 94 %)
+    assert closed_loop_verdict(kept_up, 1000.0) is None
+    why = closed_loop_verdict(behind, 2000.0)
+    assert why.startswith("not a closed-loop result: 94.1 % of the samples had a late command") and "2000 Hz" in why
+    edge = {"rt_samples": 1000, "rt_missed_samples": round(1000 * MAX_LATE_FRACTION)}
+    assert closed_loop_verdict(edge, 2000.0) is None and closed_loop_verdict({**edge, "rt_missed_samples": 51}, 2e3)
+    assert "unknown" in closed_loop_verdict({}, 2000.0)  # (no account is no proof)
+    summary = {"steady_amplitude_ue": {"right": 152.9, "left": 462.3}, "base_accel_amplitude_g": 3.0,
+               "excitation_frequency_hz": 18.0, "mode": "processes", "samples": 60000, "rig_time_s": 30.0,
+               "wall_time_s": 31.0, "real_time_factor": 0.97, "settled": True, "response_frequency_hz": 9.0,
+               "phase_relation": "in phase", "phase_left_minus_right_deg": 3.0, "fault": None,
+               "closed_loop": {"steady_amplitude_ue": {"right": 152.6, "left": 461.2}, "cubic_gain_s_per_ue2": 1e-4,
+                               "samples": 60000, "rig_time_s": 30.0, "wall_time_s": 31.0, "settled": True,
+                               "reduction_percent": {"right": 0.1, "left": 0.2},
+                               "peak_voltage_v": {"right": 200.0, "left": 200.0},
+                               "mean_power_w": {"right": 2.0, "left": 0.2}, "realtime_invalid": why}}
+    monkeypatch.setattr(command, "run_main_job", lambda spec: summary)
+    with pytest.raises(SystemExit) as exit_:
+        command.main(["--rig", "emulator", "--output-dir", str(tmp_path / "o"), "--bag-dir", str(tmp_path / "b")])
+    assert exit_.value.code == 3
+    captured = capsys.readouterr()
+    assert f"  NOT VALID: {why}" in captured.out and captured.err.strip().endswith(why)

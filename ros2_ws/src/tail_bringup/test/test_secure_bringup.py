@@ -22,7 +22,7 @@ from tail_bringup.graph_spec import ControllerSpec, GraphSpec, PlantSpec
 from tail_bringup.launch_arguments import (RigLaunchArguments, launch_node_options, launch_nodes,
                                            launch_security)
 from tail_bringup.main_job import MainJobSpec, run_main_job
-from tail_bringup.recorded_run import Recording
+from tail_bringup.recorded_run import Recording, monitor_enclave
 from tail_common.errors import BagError
 from tail_common.parameters import TAILS
 from tail_common.security import FASTRTPS_NO_SECURITY_MESSAGE, KeystoreError, SecuritySupport
@@ -225,6 +225,21 @@ def test_a_bridge_rig_runs_the_bridge_in_the_plant_enclave_the_arming_step_in_th
     with pytest.raises(KeystoreError, match="has no enclave /tail_rig/operator"):
         ProcessGraph(spec, security=Security(partial))
     assert started == []
+
+
+def test_the_main_job_through_the_bridge_runs_secured_and_its_monitor_may_disarm(keystore, program, plugins_present):
+    from tail_common.access_policy import ENCLAVES
+    from tail_common.topics import ARM_SERVICE
+
+    spec = MainJobSpec(rig="emulator", keystore=str(keystore))
+    assert spec.processes and spec.security.keystore == keystore.absolute()
+    bridge_run = GraphSpec(PlantSpec.from_parameters({"rig.seed": 1}), GeneratorSettings(program_file=str(program)),
+                           {t: ControllerSpec({"law": "zero"}) for t in TAILS}, rig="emulator")
+    # the monitor disarms a run stopped early through /rig/arm: the operator's enclave may call it, the
+    # monitor's may not; on the simulator the monitor only watches
+    assert monitor_enclave(bridge_run) == "/tail_rig/operator" and ARM_SERVICE in ENCLAVES["/tail_rig/operator"].call
+    assert monitor_enclave(_graph(program)) == "/tail_rig/monitor"
+    assert ARM_SERVICE not in ENCLAVES["/tail_rig/monitor"].call
 
 
 def _controller(env):

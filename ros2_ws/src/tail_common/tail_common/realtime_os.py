@@ -10,7 +10,7 @@ optionally pinned to a set of CPUs.
 what happened -- applied, or refused with the reason and the fix (``CAP_SYS_NICE`` /
 ``ulimit -r`` for the priority, ``CAP_IPC_LOCK`` / ``ulimit -l`` for the memory) -- which the
 caller logs. Nothing raises: a machine that refuses real-time scheduling still runs the loop,
-and says so. The priority is applied to every thread that exists (``/proc/self/task``): the
+and says so. The priority is applied to every thread that exists (``/proc/self/task``) but one (below): the
 middleware's receive and event threads were created when the node's participant was, and the
 threads created later inherit the policy of the thread that creates them.
 
@@ -21,6 +21,15 @@ found spinning both cores for minutes (and deaf to SIGTERM). A real-time process
 every BLAS library to one thread -- the caller's -- before it raises its priority
 (:func:`limit_blas_threads`; the rig's matrices are a few rows, a pool only costs). Libraries loaded
 later start with one thread too (``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS``, ``MKL_NUM_THREADS``).
+
+The middleware's asynchronous writer thread stays under the default scheduler (:data:`TIME_SHARING_THREADS`).
+Fast DDS gives each participant one (``dds.asyn.<participant>.<n>``); with the rig's synchronous
+publication (:mod:`tail_common.ros.transport`) it sends no sample, only a reliable writer's repairs and
+late joiners' history. When a reader is starved (a recorder under the default scheduler) it retries in
+a loop; under SCHED_FIFO that loop never yields to the reader it waits for. Found here: the bridge's and
+a controller's ``dds.asyn.0.0`` at 90 % each, both cores taken, the recorder and the job starved for
+minutes (the main job through the emulated target; Fast-DDS issue 5272 reports the same thread at
+92 % in a SCHED_FIFO process).
 
 Linux's real-time throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default) keeps
 a runaway FIFO thread from locking up the machine; the rig's loops sleep between samples.
@@ -34,7 +43,7 @@ import dataclasses
 import os
 
 __all__ = ["RealtimeReport", "configure_realtime", "limit_blas_threads", "BLAS_THREAD_VARIABLES", "MCL_CURRENT",
-           "MCL_FUTURE"]
+           "MCL_FUTURE", "TIME_SHARING_THREADS"]
 
 MCL_CURRENT = 1
 MCL_FUTURE = 2
@@ -58,11 +67,23 @@ class RealtimeReport:
         return all(level == "info" for level, _ in self.lines)
 
 
+#: Thread names (prefixes) left under the default scheduler by :func:`configure_realtime` (module docstring).
+TIME_SHARING_THREADS = ("dds.asyn.",)
+
+
 def _threads() -> list[int]:
     try:
         return [int(t) for t in os.listdir("/proc/self/task")]
     except OSError:
         return [0]
+
+
+def _thread_name(tid: int) -> str:
+    try:
+        with open(f"/proc/self/task/{tid}/comm") as f:
+            return f.read().strip()
+    except OSError:
+        return ""
 
 
 def limit_blas_threads() -> int:
@@ -89,8 +110,11 @@ def configure_realtime(priority: int = 0, lock_memory: bool = False, cpus: tuple
         libraries = limit_blas_threads()
         lines.append(("info", f"{what}: BLAS limited to one thread ({libraries} libraries loaded): pool workers "
                               "busy-wait, and under SCHED_FIFO they starve the loop"))
-        refused = []
+        refused, time_sharing = [], []
         for tid in _threads():
+            if _thread_name(tid).startswith(TIME_SHARING_THREADS):
+                time_sharing.append(_thread_name(tid))
+                continue
             try:
                 os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
             except (OSError, AttributeError) as err:
@@ -101,7 +125,9 @@ def configure_realtime(priority: int = 0, lock_memory: bool = False, cpus: tuple
                                   "samples (grant CAP_SYS_NICE or raise 'ulimit -r')"))
         else:
             applied_priority = priority
-            lines.append(("info", f"{what}: SCHED_FIFO priority {priority} on all {len(_threads())} threads"))
+            kept = f" ({', '.join(time_sharing)} kept under the default scheduler)" if time_sharing else ""
+            lines.append(("info", f"{what}: SCHED_FIFO priority {priority} on {len(_threads()) - len(time_sharing)} "
+                                  f"of {len(_threads())} threads{kept}"))
     locked = False
     if lock_memory:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)

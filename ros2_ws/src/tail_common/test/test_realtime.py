@@ -136,3 +136,35 @@ def test_a_realtime_process_runs_every_blas_library_on_one_thread_also_those_loa
     assert result["before"] == [os.cpu_count()]  # numpy's pool, one worker per core, before the set-up
     assert len(result["after"]) == 2 and result["after"] == [1, 1]  # numpy's and scipy's, each on its caller
     assert result["lines"][0][1].startswith("check: BLAS limited to one thread (1 libraries loaded)")
+
+
+def test_the_middlewares_asynchronous_writer_thread_stays_under_the_default_scheduler(monkeypatch):
+    """Under SCHED_FIFO it spun when its reader was starved, and took a core (realtime_os docstring)."""
+    import ctypes
+    import threading
+
+    names, ready, done = {}, threading.Barrier(3), threading.Event()
+
+    def thread(name):
+        ctypes.CDLL(None).prctl(15, name.encode(), 0, 0, 0)  # (PR_SET_NAME, as Fast DDS names its threads)
+        names[name] = threading.get_native_id()
+        ready.wait()
+        done.wait()
+
+    workers = [threading.Thread(target=thread, args=(n,)) for n in ("dds.asyn.0.0", "dds.shm.7411")]
+    for w in workers:
+        w.start()
+    scheduled = []
+    monkeypatch.setattr(os, "sched_setscheduler", lambda tid, policy, param: scheduled.append((tid, policy)))
+    monkeypatch.setattr(realtime_os, "limit_blas_threads", lambda: 0)
+    try:
+        ready.wait()
+        report = configure_realtime(1, what="check")
+    finally:
+        done.set()
+        for w in workers:
+            w.join()
+    fifo = {tid for tid, policy in scheduled if policy == os.SCHED_FIFO}
+    assert names["dds.asyn.0.0"] not in fifo and len(scheduled) == len(fifo)
+    assert names["dds.shm.7411"] in fifo and threading.get_native_id() in fifo  # (the receive thread, the caller)
+    assert "(dds.asyn.0.0 kept under the default scheduler)" in report.lines[1][1]

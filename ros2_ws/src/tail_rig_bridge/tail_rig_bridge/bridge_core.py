@@ -44,8 +44,11 @@ sample -- a repeated answer is sent again unchanged.
 * every such event is queued in :attr:`BridgeCore.events` (level, one line) for the log and ``/diagnostics``.
 
 **Real time**: :class:`tail_common.realtime.LoopAccount` per awaited tail: a sample is "published" when
-its datagram came off the wire, "answered" when the tail's command went on the wire; a sample's deadline
-is the arrival of the next one (the target needs the command before it sends it). The target's own
+its datagram came off the wire, "answered" when the tail's controller's command went on the wire; a
+sample's deadline is the arrival of the next one (the target needs the command before it sends it). The
+account is of the controllers' commands, so it counts the samples taken while armed and not e-stopping
+(``rt_samples``): disarmed, the bridge itself answers 0 V at once, which says nothing of the loop; a tail
+its watchdog drives is late (its controller did not answer). The target's own
 verdict (the LATE_COMMAND status bit) is counted too (``target_late_samples``).
 """
 
@@ -93,6 +96,12 @@ class BridgeSettings:
     hello_after_segments: int = param(0, description="say HELLO (start the target's run) only once this many "
                                       "excitation segments are held, so that the program starts at sample 0; 0 = at "
                                       "once", ge=0)
+    min_strain_subscribers: int = param(0, description="say HELLO (start the target's run) only once each strain "
+                                        "topic has this many subscribers (the recorder, the controllers), so that a "
+                                        "bag starts at sample 0; the plant simulator's min_strain_subscribers", ge=0)
+    startup_timeout_s: float = param(10.0, description="wall time the first HELLO waits for the graph (subscribers, "
+                                     "controllers); then the run starts anyway, with a warning naming what is "
+                                     "missing (the plant simulator's startup_timeout_s)", unit="s", ge=0.0)
     receive_buffer_bytes: int = param(4 * 1024 * 1024, description="UDP receive buffer asked of the OS "
                                       "(SO_RCVBUF; capped by net.core.rmem_max): samples it holds while the receiver "
                                       "is stalled are late, not lost; 0 = the OS default", unit="bytes", ge=0)
@@ -150,6 +159,8 @@ class BridgeCore:
         self._watchdog = [False, False]
         self._segments: list = []
         self._last_hello = -1e300
+        self._waiting_since: float | None = None  # (wall s of the first poll: the start-up wait's origin)
+        self._started = False  # (the first HELLO was said: the graph's start-up wait is over)
         self.last_gap: tuple[int, int] | None = None
         self.gaps: collections.deque[tuple[int, int]] = collections.deque(maxlen=1000)  # (first missing, count)
         self.done = False  # the run reached duration_s
@@ -167,11 +178,18 @@ class BridgeCore:
         self.events.append((level, text))
 
     # -- the target ---------------------------------------------------------------------------
-    def poll(self) -> None:
-        """Periodic supervision (the node's timer, every few tens of ms): HELLO, target loss."""
+    def poll(self, graph_missing: str = "") -> None:
+        """Periodic supervision (the node's timer, every few tens of ms): HELLO, target loss.
+
+        ``graph_missing`` names what the graph still lacks before the run may start (the node counts the
+        strain topics' subscribers and the awaited controllers); empty when it is complete. The first
+        HELLO -- the target's sample 0 -- waits for it and for the program's segments
+        (``hello_after_segments``) at most ``startup_timeout_s``, then the run starts with a warning
+        naming what is missing. A reconnection after a loss never waits: the run is under way.
+        """
         now = self._clock()
         if not self.connected:
-            if len(self._segments) < self.settings.hello_after_segments:
+            if not self._started and not self._may_start(now, graph_missing):
                 return
             if now - self._last_hello >= self.settings.hello_period_s:
                 self._last_hello = now
@@ -189,6 +207,20 @@ class BridgeCore:
                           f"{self.settings.target_timeout_s:g}) after sample {self.last_k}"
                           + ("; outputs disarmed, re-arm once it is back" if was_armed else ""))
             self._event("error", self.error)
+
+    def _may_start(self, now: float, graph_missing: str) -> bool:
+        """Whether the first HELLO may go now (:meth:`poll`); the warning once the wait timed out."""
+        if self._waiting_since is None:
+            self._waiting_since = now
+        held, wanted = len(self._segments), self.settings.hello_after_segments
+        missing = [m for m in (graph_missing, f"{wanted - held} excitation segment(s)" if held < wanted else "") if m]
+        if missing and now - self._waiting_since < self.settings.startup_timeout_s:
+            return False
+        self._started = True
+        if missing:
+            self._event("warn", f"starting the run without {' and '.join(missing)} after "
+                        f"{self.settings.startup_timeout_s:g} s (startup_timeout_s)")
+        return True
 
     def on_datagram(self, data: bytes, wall_ns: int) -> BridgeSample | None:
         """A datagram from the target: the sample to publish, or None (refused, old, repeated)."""
@@ -233,7 +265,8 @@ class BridgeCore:
                           (protocol.OUTPUT_CLIPPED, "target_clipped_samples")):
             if d.status & bit:
                 self.counters[name] += 1
-        self.account.published(k, wall_ns)
+        if self.armed and not self.estopping:  # (the account is of the controllers' commands: module docstring)
+            self.account.published(k, wall_ns)
         self._supervise(k, wall_ns)
         cal = self.calibration
         v = d.values
@@ -260,12 +293,12 @@ class BridgeCore:
             self.estop("end of the run")
         if self.armed:  # (the ramp: the bridge's own answers, at the target's counter)
             values = [self.limiter.apply(i, 0.0) for i in range(len(TAILS))]
-            self._send_command(k, (0, 1), tuple(values), armed=True, wall_ns=wall_ns, account=False)
+            self._send_command(k, (0, 1), tuple(values), armed=True, wall_ns=wall_ns)
             if self.limiter.voltage_v == [0.0, 0.0]:
                 self._disarm()
                 self._event("info", f"outputs at 0 V and disarmed at target sample {k - self.offset}")
         else:
-            self._send_command(k, (0, 1), (0.0, 0.0), armed=False, wall_ns=wall_ns, account=False)
+            self._send_command(k, (0, 1), (0.0, 0.0), armed=False, wall_ns=wall_ns)
 
     # -- safety at each sample ----------------------------------------------------------------
     def _supervise(self, k: int, wall_ns: int) -> None:
@@ -295,7 +328,8 @@ class BridgeCore:
             self._event("warn", f"e-stop complete at sample {k}: outputs at 0 V, disarmed; re-arm to continue")
 
     def _send_command(self, k: int, tails: tuple[int, ...], pzt_v: tuple[float, float], armed: bool,
-                      wall_ns: int, account: bool = True) -> None:
+                      wall_ns: int, account: bool = False) -> None:
+        """Send sample ``k``'s command; ``account``: it is a controller's answer (the latency account's)."""
         status = protocol.ARMED if armed else 0
         for i in tails:
             status |= protocol.VALID_BITS[i]
@@ -336,7 +370,7 @@ class BridgeCore:
             return
         values = [0.0, 0.0]
         values[i] = self.limiter.apply(i, voltage_v)
-        self._send_command(k, (i,), tuple(values), armed=True, wall_ns=wall_ns)
+        self._send_command(k, (i,), tuple(values), armed=True, wall_ns=wall_ns, account=True)
 
     # -- the operator ---------------------------------------------------------------------------
     def arm(self) -> tuple[bool, str]:

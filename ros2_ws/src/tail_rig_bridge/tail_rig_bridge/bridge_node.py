@@ -24,6 +24,10 @@ locked memory (``lock_memory``; :func:`tail_common.realtime_os.configure_realtim
 calls it, with its defaults), applied once the receiver thread exists so that it runs at that priority
 too. The kernel's count of datagrams dropped on the socket is on ``/diagnostics`` (``kernel_drops``).
 
+The run starts as the plant simulator's does: the first HELLO (the target's sample 0) waits until each
+awaited controller publishes its command and each strain topic has ``min_strain_subscribers``
+subscribers (the recorder), at most ``startup_timeout_s`` (:meth:`RigBridgeNode._graph_missing`).
+
 Every parameter is a fact of the rig or of the node's start: read-only after start (access policy).
 """
 
@@ -187,9 +191,24 @@ class RigBridgeNode(Node):
             self._clock_pub.publish(encode_clock(sample.t_ns))
 
     def _poll(self) -> None:
+        missing = "" if self.core.connected else self._graph_missing()
         with self._lock:
-            self.core.poll()
+            self.core.poll(missing)
         self._log_events()
+
+    def _graph_missing(self) -> str:
+        """What the graph lacks before the run may start ("" = nothing): the plant simulator's start-up wait.
+
+        Each awaited tail's controller (a publisher of its command topic) and, on each strain topic,
+        ``min_strain_subscribers`` subscribers (the recorder among them): the target's sample 0 waits
+        for them, so that a bag holds the run from its start (:meth:`BridgeCore.poll`).
+        """
+        missing = [f"the {t} controller" for t in self.core.settings.awaited_tails
+                   if self.count_publishers(command_topic(t)) < 1]
+        wanted = self.settings.min_strain_subscribers
+        missing += [f"{wanted - n} subscriber(s) of {strain_topic(t)}" for t in TAILS
+                    if (n := self._strain_pub[t].get_subscription_count()) < wanted]
+        return ", ".join(missing)
 
     def _log_events(self) -> None:
         """Log the core's queued events and publish /diagnostics after a warning or an error.
@@ -234,9 +253,10 @@ class RigBridgeNode(Node):
         """
         drops = kernel_drops(self.sock)
         with self._lock:
-            values = {**self.core.counters, **self.core.account.summary()}
+            values = {**self.core.counters, **self.core.account.summary(), **self.counters}
         keys = ("samples", "lost_samples", "gaps", "duplicate_samples", "reordered_samples", "rt_samples",
-                *(f"rt_late_{t}" for t in self.core.account.channels), "rt_late_answers")
+                *(f"rt_late_{t}" for t in self.core.account.channels), "rt_late_answers", "commands_sent",
+                "late_answers", "future_commands", "watchdog_right", "watchdog_left", *self.counters)
         return (RUN_ACCOUNT_PREFIX + " " + " ".join(f"{k}={values[k]}" for k in keys)
                 + f" kernel_drops={'' if drops is None else drops}")
 

@@ -59,6 +59,8 @@ class Loop:
         self.received = 0
         self.link_up = True
         self.published: list[BridgeSample] = []
+        #: What the graph lacks before the run may start (the node's count of subscribers, controllers), "" = none.
+        self.graph_missing = ""
 
     def close(self) -> None:
         """Close both sockets."""
@@ -93,7 +95,7 @@ class Loop:
         """Advance the clock by ``n`` sample periods, one at a time: supervision, target, bridge, commands."""
         for _ in range(n):
             self.now_ns += self.calibration.sample_period_ns
-            self.bridge.poll()
+            self.bridge.poll(self.graph_missing)
             if not self.target_alive:
                 continue
             self._deliver_to_target()

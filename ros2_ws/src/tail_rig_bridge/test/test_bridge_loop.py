@@ -187,6 +187,30 @@ def test_a_dead_controller_ramps_its_tail_to_0_v_within_the_watchdog_count(loops
     assert any("left controller" in text for _, text in loop.bridge.events)
 
 
+def test_the_realtime_account_is_of_the_controllers_commands_while_armed(loops):
+    # Disarmed, the bridge answers every sample itself with 0 V at once: that says nothing of the loop.
+    alive = {"left": True}
+    loop = _connected(loops(target_config=QUIET, settings=BridgeSettings(watchdog_samples=20),
+                            answer=lambda s: {t: 1.0 for t in TAILS if t == "right" or alive["left"]}))
+    loop.step(100)
+    account = loop.bridge.account
+    assert account.samples == 0 and account.histogram.count == 0
+    loop.bridge.arm()
+    armed_at = loop.published[-1].k
+    loop.step(100)
+    closed = loop.published[-1].k - armed_at - 1  # (the newest sample's deadline is still to come)
+    assert account.samples == closed and account.late == {"right": 0, "left": 0}
+    alive["left"] = False  # the left controller dies: its watchdog's own answers do not count as its commands
+    loop.step(100)
+    assert loop.bridge.counters["watchdog_left"] == 1
+    assert account.late["left"] == 100 - 1 and account.late["right"] == 0  # (the newest: its deadline to come)
+    loop.bridge.estop("test")  # the e-stop ramp and after: not the controllers' loop either
+    loop.step(50)
+    counted = account.samples
+    loop.step(50)
+    assert not loop.bridge.armed and account.samples == counted
+
+
 def test_estop_ramps_to_zero_then_disarms_and_rearming_is_explicit(loops):
     loop = _connected(loops(target_config=QUIET, answer=lambda s: {t: -120.0 for t in TAILS}))
     loop.bridge.arm()
@@ -257,6 +281,38 @@ def test_hello_waits_for_the_programs_segments_when_told(loops):
     loop = loops(target_config=QUIET, settings=BridgeSettings(hello_after_segments=1))
     loop.step(50)
     assert not loop.bridge.connected and loop.bridge.counters["hellos"] == 0 and loop.target.k == -1
+
+
+def test_the_first_hello_waits_for_the_graph_so_the_first_published_sample_is_sample_0(loops):
+    loop = loops(target_config=QUIET, settings=BridgeSettings(startup_timeout_s=10.0))
+    loop.graph_missing = "1 subscriber(s) of /right_tail/strain"
+    loop.step(2000)  # (1 s of the explicit clock, below the start-up timeout)
+    assert not loop.bridge.connected and loop.bridge.counters["hellos"] == 0 and loop.target.k == -1
+    loop.graph_missing = ""
+    loop.step(20)
+    assert loop.bridge.connected and loop.published[0].k == 0 and loop.published[0].t_ns == 0
+    assert not [text for level, text in loop.bridge.events if level == "warn"]
+    # a reconnection after a loss does not wait for the graph: the run is under way
+    loop.cut_link()
+    loop.step(round(loop.bridge.settings.target_timeout_s * 2000) + 10)
+    assert not loop.bridge.connected
+    loop.graph_missing = "the right controller"
+    hellos = loop.bridge.counters["hellos"]
+    loop.restore_link()
+    loop.step(round(loop.bridge.settings.hello_period_s * 2000) + 10)
+    assert loop.bridge.connected and loop.bridge.counters["hellos"] >= hellos
+
+
+def test_after_the_startup_timeout_the_run_starts_with_a_warning_naming_what_is_missing(loops):
+    loop = loops(target_config=QUIET, settings=BridgeSettings(startup_timeout_s=0.5, hello_after_segments=1))
+    loop.graph_missing = "the left controller"
+    loop.step(999)  # (just below 0.5 s of the explicit clock from the first poll)
+    assert loop.bridge.counters["hellos"] == 0
+    loop.step(20)
+    assert loop.bridge.connected and loop.published[0].k == 0
+    warnings = [text for level, text in loop.bridge.events if level == "warn"]
+    assert warnings == ["starting the run without the left controller and 1 excitation segment(s) after 0.5 s "
+                        "(startup_timeout_s)"]
 
 
 def test_an_emulator_whose_bridge_went_silent_stops_by_itself():

@@ -23,13 +23,16 @@ import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
+from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
+from tail_common.cdr import decode_stamped_joint_state
 from tail_common.config import to_mapping
 from tail_common.parameters import TAILS
 from tail_common.ros.node_main import make_executor
+from tail_common.ros.qos import LOCKSTEP_QOS
 from tail_common.testing import installed_executable
-from tail_common.topics import ARM_SERVICE, DIAGNOSTICS_TOPIC, ESTOP_SERVICE
+from tail_common.topics import ARM_SERVICE, DIAGNOSTICS_TOPIC, ESTOP_SERVICE, strain_topic
 from tail_rig_bridge import protocol
 from tail_rig_bridge.bridge_node import GAP_STATUS_NAME, STATUS_NAME
 from tail_rig_bridge.calibration import load_calibration
@@ -73,7 +76,8 @@ def client(ros_domain):
     def on_diagnostics(msg):
         for s in msg.status:
             if s.name == STATUS_NAME:
-                status.update({v.key: v.value for v in s.values}, message=s.message)
+                status.update({v.key: v.value for v in s.values}, message=s.message,
+                              statuses_received=status.get("statuses_received", 0) + 1)
             elif s.name == GAP_STATUS_NAME:
                 values = {v.key: int(v.value) for v in s.values}
                 status.setdefault("gap_statuses", []).append((values["first_missing_sample"],
@@ -151,7 +155,7 @@ def test_arm_and_estop_over_ros_reach_the_bridge_process_and_it_keeps_serving(cl
     target, port = _start_target(ros_env, "0", "--net-loss", "0.01")  # (1 % of the datagrams lost: gaps)
     procs = [target]
     try:
-        procs.append(_start_bridge(ros_env, port, "watchdog_samples:=20"))
+        procs.append(_start_bridge(ros_env, port, "watchdog_samples:=20", "wait_for_controllers:=none"))
         _spin_until(executor, lambda: status.get("connected") == "true", procs)
         assert status["armed"] == "false"
         answer = _call(node, executor, SetBool, ARM_SERVICE, SetBool.Request(data=True), procs)
@@ -177,13 +181,40 @@ def test_arm_and_estop_over_ros_reach_the_bridge_process_and_it_keeps_serving(cl
     _check_exits(procs, outputs)
 
 
+def test_the_bridge_starts_the_target_only_once_its_strain_topics_have_their_subscribers(client, ros_env):
+    # What a recorder needs: the target's sample 0 waits for it, so that its bag starts at t = 0.
+    node, executor, status = client
+    target, port = _start_target(ros_env)
+    procs = [target, _start_bridge(ros_env, port, "wait_for_controllers:=none", "min_strain_subscribers:=1",
+                                   "startup_timeout_s:=600.0")]
+    first_stamp = {}
+
+    def on_strain(tail, data):
+        first_stamp.setdefault(tail, decode_stamped_joint_state(data)[0])
+
+    try:
+        # two statuses of the bridge (its 1 s timer; its 20 ms supervision has run many times before them)
+        _spin_until(executor, lambda: status.get("statuses_received", 0) >= 2, procs)
+        assert status["connected"] == "false" and status["hellos"] == "0"
+        for t in TAILS:
+            node.create_subscription(JointState, strain_topic(t), lambda m, t=t: on_strain(t, m), LOCKSTEP_QOS,
+                                     raw=True)
+        _spin_until(executor, lambda: len(first_stamp) == len(TAILS), procs)
+        assert first_stamp == {t: 0 for t in TAILS}  # (stamps are sample x period: sample 0 on both tails)
+        _spin_until(executor, lambda: status.get("connected") == "true", procs)
+        assert int(status["hellos"]) >= 1
+    finally:
+        outputs = _stop(procs)
+    _check_exits(procs, outputs)
+
+
 def test_a_killed_target_disarms_the_bridge_and_a_restarted_one_needs_an_explicit_rearm(client, ros_env, tmp_path):
     node, executor, status = client
     arm = (SetBool, ARM_SERVICE, SetBool.Request(data=True))
     target, port = _start_target(ros_env)
     # (3 s: a target stalled by a loaded machine for a fraction of a second is not lost; the explicit-clock
     # test bounds the detection, this one its order and its consequences)
-    bridge = _start_bridge(ros_env, port, "target_timeout_s:=3.0")
+    bridge = _start_bridge(ros_env, port, "target_timeout_s:=3.0", "wait_for_controllers:=none")
     procs = [target, bridge]
     try:
         _spin_until(executor, lambda: status.get("connected") == "true", procs)

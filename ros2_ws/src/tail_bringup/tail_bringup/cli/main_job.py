@@ -1,7 +1,9 @@
 """main_job: the command -- parse the options into a :class:`~tail_bringup.main_job.MainJobSpec`, run, print.
 
 Usage: ``main_job [--output-dir DIR] [--processes] [--amplitude-g 3.0] [--frequency-hz 18.0] ...``
-(``main_job --help`` lists every option). Bad options: one line on stderr, exit code 2.
+(``main_job --help`` lists every option). Bad options: one line on stderr, exit code 2. Exit code 3: a
+lockstep run was invalid, or a closed-loop run through the rig bridge did not keep up with the rig's
+rate (:func:`~tail_bringup.realtime_report.closed_loop_verdict`; the summary and files are written first).
 """
 
 from __future__ import annotations
@@ -72,6 +74,8 @@ def print_summary(summary: dict, out: str) -> None:
               + ", ".join(f"{t} {1e3 * closed['mean_power_w'][t]:.3f} mW" for t in TAILS))
         for line in format_realtime(closed["realtime"]) if closed.get("realtime") else ():
             print(f"  {line}")
+        if closed.get("realtime_invalid"):
+            print(f"  NOT VALID: {closed['realtime_invalid']}")
     if summary["fault"]:
         print(f"  fault: {summary['fault']}")
     files = "strain.csv, strain.npz, strain.png, summary.json"
@@ -98,6 +102,10 @@ def main(argv=None) -> None:
     except KeyboardInterrupt:
         raise SystemExit(130)
     (print_neural_comparison if spec.neural else print_summary)(summary, spec.output_dir)
+    invalid = (summary.get("closed_loop") or {}).get("realtime_invalid")
+    if invalid:  # (the files are written; the closed loop is not a result: the exit code says so)
+        print(f"main_job: error: the closed-loop run through the rig bridge is {invalid}", file=sys.stderr)
+        raise SystemExit(3)
     refused = "error" in (summary.get("identification") or {})  # (a bag through the bridge with a gap)
     raise SystemExit(1 if summary["fault"] or refused else 0)
 
