@@ -297,8 +297,8 @@ def node_specs(spec: GraphSpec) -> list[NodeSpec]:
     # A real-time plant's controllers run under the same real-time scheduling (unless told otherwise; 10 below
     # the plant's priority measured no better here: ``benchmarks/lockstep_rtf.py --priority-study``). A rig
     # bridge is always real time: its controllers run under the bridge's scheduling (at 1 kHz through the
-    # emulated target, 0.8 % of samples late against 3.9-15 % under the default scheduler:
-    # ``benchmarks/bridge_realtime.py --configs realtime_controllers realtime``).
+    # emulated target, 1.0-1.1 % of the samples late against 3.9-24 % under the default scheduler:
+    # ``benchmarks/bridge_realtime.py --configs realtime realtime_controllers``, README "Rig bridge").
     if spec.rig != "sim":
         bridge = BridgeSettings(**{k: v for k, v in spec.bridge.items() if k in _BRIDGE_FIELDS})
         realtime = {"realtime_priority": bridge.realtime_priority, "lock_memory": bridge.lock_memory}
