@@ -20,7 +20,7 @@ MAX_LATE_FRACTION = 0.05
 #: The bridge's real-time figures the report keeps (its ``/diagnostics`` keys: LoopAccount
 #: and the bridge's counters).
 REALTIME_KEYS = ("recorder_missing", "samples", "lost_samples", "duplicate_samples", "reordered_samples",
-                 "target_late_samples",
+                 "target_late_samples", "arms",
                  "rt_samples", "rt_missed_samples", "rt_missed_fraction", "rt_late_right", "rt_late_left",
                  "rt_late_answers", "rt_latency_mean_us", "rt_latency_p50_us", "rt_latency_p99_us",
                  "rt_latency_max_us", "rt_latency_histogram_us")
@@ -76,6 +76,9 @@ def late_fraction(account: dict) -> float | None:
 
 def closed_loop_verdict(account: dict, sample_rate_hz: float) -> str | None:
     """None when a closed-loop run through the bridge kept up; else one line saying why it is not a result."""
+    if account.get("arms") == 0:
+        return ("not a closed-loop result: the rig was never armed (outputs at 0 V throughout); see the arming "
+                "step's log, rig_arming.log")
     fraction = late_fraction(account)
     if fraction is None:
         return "no real-time account from the rig bridge: whether the commands were in time is unknown"
@@ -83,4 +86,4 @@ def closed_loop_verdict(account: dict, sample_rate_hz: float) -> str | None:
         return None
     return (f"not a closed-loop result: {100 * fraction:.1f} % of the samples had a late command (more than "
             f"{100 * MAX_LATE_FRACTION:g} %), so the controllers did not keep up with the rig's {sample_rate_hz:g} Hz "
-            "and the target held stale voltages; run at a lower rate (--sample-rate-hz 1000) or on a faster machine")
+            "and the target held stale voltages; run at a lower rate (--sample-rate-hz) or on a faster machine")

@@ -138,6 +138,8 @@ def test_a_closed_loop_that_did_not_keep_up_is_marked_not_valid_printed_and_exit
     edge = {"rt_samples": 1000, "rt_missed_samples": round(1000 * MAX_LATE_FRACTION)}
     assert closed_loop_verdict(edge, 2000.0) is None and closed_loop_verdict({**edge, "rt_missed_samples": 51}, 2e3)
     assert "unknown" in closed_loop_verdict({}, 2000.0)  # (no account is no proof)
+    assert "never armed" in closed_loop_verdict({**kept_up, "arms": 0}, 1000.0)
+    assert closed_loop_verdict({**kept_up, "arms": 1}, 1000.0) is None
     summary = {"steady_amplitude_ue": {"right": 152.9, "left": 462.3}, "base_accel_amplitude_g": 3.0,
                "excitation_frequency_hz": 18.0, "mode": "processes", "samples": 60000, "rig_time_s": 30.0,
                "wall_time_s": 31.0, "real_time_factor": 0.97, "settled": True, "response_frequency_hz": 9.0,
