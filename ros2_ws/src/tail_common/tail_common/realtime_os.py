@@ -111,9 +111,11 @@ def configure_realtime(priority: int = 0, lock_memory: bool = False, cpus: tuple
         lines.append(("info", f"{what}: BLAS limited to one thread ({libraries} libraries loaded): pool workers "
                               "busy-wait, and under SCHED_FIFO they starve the loop"))
         refused, time_sharing = [], []
-        for tid in _threads():
-            if _thread_name(tid).startswith(TIME_SHARING_THREADS):
-                time_sharing.append(_thread_name(tid))
+        threads = _threads()
+        for tid in threads:
+            name = _thread_name(tid)
+            if name.startswith(TIME_SHARING_THREADS):
+                time_sharing.append(name)
                 continue
             try:
                 os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
@@ -126,8 +128,8 @@ def configure_realtime(priority: int = 0, lock_memory: bool = False, cpus: tuple
         else:
             applied_priority = priority
             kept = f" ({', '.join(time_sharing)} kept under the default scheduler)" if time_sharing else ""
-            lines.append(("info", f"{what}: SCHED_FIFO priority {priority} on {len(_threads()) - len(time_sharing)} "
-                                  f"of {len(_threads())} threads{kept}"))
+            lines.append(("info", f"{what}: SCHED_FIFO priority {priority} on {len(threads) - len(time_sharing)} "
+                                  f"of {len(threads)} threads{kept}"))
     locked = False
     if lock_memory:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
