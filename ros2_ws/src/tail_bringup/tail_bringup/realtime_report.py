@@ -67,11 +67,15 @@ def format_realtime(account: dict, controllers: bool = True) -> list[str]:
 
 
 def late_fraction(account: dict) -> float | None:
-    """Fraction of the accounted samples with a late command (None when nothing was accounted)."""
-    missed, samples = account.get("rt_missed_samples"), account.get("rt_samples")
-    if not isinstance(missed, (int, float)) or not isinstance(samples, (int, float)) or samples <= 0:
+    """Fraction of the accounted samples with a late command (None when nothing was accounted).
+
+    The account's own figure (``rt_missed_fraction``, :attr:`tail_common.realtime.LoopAccount.missed_fraction`),
+    which is 0 before the first sample: an empty account is None here, not "nothing late".
+    """
+    fraction, samples = account.get("rt_missed_fraction"), account.get("rt_samples")
+    if not isinstance(fraction, (int, float)) or not isinstance(samples, (int, float)) or samples <= 0:
         return None
-    return missed / samples
+    return fraction
 
 
 def closed_loop_verdict(account: dict, sample_rate_hz: float) -> str | None:

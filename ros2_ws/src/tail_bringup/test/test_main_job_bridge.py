@@ -130,13 +130,16 @@ def test_a_closed_loop_that_did_not_keep_up_is_marked_not_valid_printed_and_exit
     from tail_bringup.cli import main_job as command
     from tail_bringup.realtime_report import MAX_LATE_FRACTION, closed_loop_verdict
 
-    kept_up = {"rt_samples": 30000, "rt_missed_samples": 299}  # (the 1 kHz cubic run: 1.0 %)
-    behind = {"rt_samples": 54167, "rt_missed_samples": 50956}  # (the 2 kHz cubic run: 94 %)
+    kept_up = {"rt_samples": 30000, "rt_missed_samples": 299, "rt_missed_fraction": 299 / 30000}  # (1 kHz cubic)
+    behind = {"rt_samples": 54167, "rt_missed_samples": 50956, "rt_missed_fraction": 50956 / 54167}  # (2 kHz)
     assert closed_loop_verdict(kept_up, 1000.0) is None
     why = closed_loop_verdict(behind, 2000.0)
     assert why.startswith("not a closed-loop result: 94.1 % of the samples had a late command") and "2000 Hz" in why
-    edge = {"rt_samples": 1000, "rt_missed_samples": round(1000 * MAX_LATE_FRACTION)}
-    assert closed_loop_verdict(edge, 2000.0) is None and closed_loop_verdict({**edge, "rt_missed_samples": 51}, 2e3)
+    edge = {"rt_samples": 1000, "rt_missed_samples": round(1000 * MAX_LATE_FRACTION),
+            "rt_missed_fraction": round(1000 * MAX_LATE_FRACTION) / 1000}
+    assert closed_loop_verdict(edge, 2000.0) is None
+    assert closed_loop_verdict({**edge, "rt_missed_samples": 51, "rt_missed_fraction": 51 / 1000}, 2e3)
+    assert "unknown" in closed_loop_verdict({"rt_samples": 0, "rt_missed_fraction": 0.0}, 2000.0)  # (empty)
     assert "unknown" in closed_loop_verdict({}, 2000.0)  # (no account is no proof)
     assert "never armed" in closed_loop_verdict({**kept_up, "arms": 0}, 1000.0)
     assert closed_loop_verdict({**kept_up, "arms": 1}, 1000.0) is None
